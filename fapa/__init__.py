@@ -1,0 +1,1 @@
+"""fapa: Feasibility-Aware Plan Adaptation for humanoid gait generation."""

@@ -1,0 +1,1 @@
+"""Scene files shipped with fapa (terrain blocks and candidate plans), one TOML file each."""
