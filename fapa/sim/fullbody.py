@@ -1,0 +1,463 @@
+"""Full-body plant: the robot in MuJoCo physics, its joints servoing the kinematic controller.
+
+Every control tick (:meth:`FullBodyPlant.step`):
+
+1. the whole-body controller solves q̇* at the measured configuration;
+2. the desired joint positions q_d are integrated with q̇* along the physics
+   sub-steps, and each servo gets ``kp (q_d − q) + kv (q̇* − q̇)`` (one MuJoCo
+   position actuator per joint: ``ctrl = q_d + (kv / kp) q̇*``);
+3. ``mj_step`` runs for the control period; scheduled pushes act on the
+   base body through ``xfrc_applied`` for exactly the sub-steps that fall in
+   their window.
+
+The base is free (a MuJoCo free joint): the robot stands on its soles through
+real contacts only.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from fapa.errors import InputError, SolverError
+from fapa.kinematics import (
+    SoleReference,
+    WholeBodyController,
+    WholeBodyGains,
+    WholeBodyReference,
+    WholeBodySolution,
+    yaw_of,
+)
+from fapa.robot import RobotParams
+from fapa.sim import mjcf
+
+log = logging.getLogger(__name__)
+
+_DIVERGENCE = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+
+
+class PoseLike(Protocol):
+    """Anything with a ``position`` (3,) [m] and a ``yaw`` [rad]."""
+
+    position: np.ndarray
+    yaw: float
+
+
+@dataclass(frozen=True)
+class SolePose:
+    """Measured pose of a sole (centre of its rectangle, on its bottom face).
+
+    Attributes:
+        position: world position [m], (3,).
+        yaw: heading of the sole x axis [rad].
+        rotation: world rotation matrix (3, 3).
+        tilt: angle between the sole normal and the vertical [rad].
+    """
+
+    position: np.ndarray
+    yaw: float
+    rotation: np.ndarray
+    tilt: float
+
+
+@dataclass(frozen=True)
+class SoleContact:
+    """Contact force of the terrain on one sole, summed over its contact points.
+
+    Attributes:
+        force: total force in the world frame [N], (3,).
+        normal: sum of the normal components [N].
+        points: number of contact points.
+    """
+
+    force: np.ndarray
+    normal: float
+    points: int
+
+
+@dataclass(frozen=True)
+class Push:
+    """A force on the base body held for a duration.
+
+    Attributes:
+        force: force in the world frame [N], (3,).
+        start: start time [s].
+        duration: duration [s].
+    """
+
+    force: np.ndarray
+    start: float
+    duration: float
+
+    @property
+    def impulse(self) -> np.ndarray:
+        """Nominal impulse force × duration [N s], (3,)."""
+        return self.force * self.duration
+
+
+@dataclass
+class _PushState:
+    push: Push
+    delivered: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True)
+class PlantTiming:
+    """Wall time spent by the plant since its creation.
+
+    Attributes:
+        ticks: control ticks run.
+        ik: total time in the whole-body IK [s].
+        physics: total time in ``mj_step`` and the servo updates [s].
+        measurement: total time in the post-step kinematics [s].
+        simulated: simulated time [s].
+    """
+
+    ticks: int
+    ik: float
+    physics: float
+    measurement: float
+    simulated: float
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated time over wall time [-]."""
+        wall = self.ik + self.physics + self.measurement
+        return self.simulated / wall if wall > 0 else math.inf
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Options of the full-body plant.
+
+    Attributes:
+        fall_height: the base below this height above the lowest sole is a fall [m].
+        fall_tilt: the base tilted more than this from upright is a fall [rad].
+        max_tracking_error: bound of |q_d − q| of the servo targets [rad] (anti wind-up).
+        settle_time: physics time run with the initial targets after placing the robot [s].
+    """
+
+    max_tracking_error: float = 0.3
+    fall_height: float = 0.6
+    fall_tilt: float = 0.8
+    settle_time: float = 0.0
+
+
+class FullBodyPlant:
+    """The robot in MuJoCo, driven by the whole-body controller.
+
+    Args:
+        robot: a full-body robot (``load_robot("talos")``).
+        left_sole: initial left sole pose in the world (``position`` [m], ``yaw`` [rad]);
+            ``position[2]`` is the height of the terrain under it.
+        right_sole: initial right sole pose.
+        blocks: terrain blocks (objects with ``x, y, lx, ly, z`` and ``yaw``).
+        ground: add a ground plane at z = 0.
+        gains: whole-body controller gains.
+        options: fall thresholds and servo options.
+
+    Raises:
+        RobotError: not a full-body robot.
+        SolverError: no initial configuration puts the soles at the given poses.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        left_sole: PoseLike,
+        right_sole: PoseLike,
+        blocks: Iterable[mjcf.BlockLike] = (),
+        ground: bool = True,
+        gains: WholeBodyGains | None = None,
+        options: PlantOptions | None = None,
+    ) -> None:
+        self.robot = robot
+        self.options = options if options is not None else PlantOptions()
+        self.model = mjcf.build_model(robot, list(blocks), ground)
+        self.data = mujoco.MjData(self.model)
+        self.controller = WholeBodyController(self.model, robot, gains)
+        self.pinocchio = self.controller.pinocchio
+        model = self.model
+        self._left_geom = model.geom(mjcf.LEFT_SOLE_GEOM).id
+        self._right_geom = model.geom(mjcf.RIGHT_SOLE_GEOM).id
+        self._left_site = model.site(mjcf.LEFT_SOLE_SITE).id
+        self._right_site = model.site(mjcf.RIGHT_SOLE_SITE).id
+        self._base = model.body(self.controller.config.base_body).id
+        self._terrain = model.geom_bodyid == 0
+        self._act_q = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+        free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
+        self._free_q = slice(int(model.jnt_qposadr[free]), int(model.jnt_qposadr[free]) + 7)
+        self._act_v = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+        kp = model.actuator_gainprm[:, 0]
+        self._kv_over_kp = -model.actuator_biasprm[:, 2] / kp
+        self._pushes: list[_PushState] = []
+        self._warnings_seen = np.zeros(len(self.data.warning), dtype=int)
+        self.mujoco_warnings: list[str] = []
+        """MuJoCo warnings raised during the simulation (messages)."""
+        self._ik_time = 0.0
+        self._physics_time = 0.0
+        self._meas_time = 0.0
+        self._ticks = 0
+        self.last_solution: WholeBodySolution | None = None
+        qpos = self.controller.initial_configuration(
+            _sole_ref(left_sole), _sole_ref(right_sole), robot.com_height
+        )
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = 0.0
+        self.q_desired = qpos.copy()
+        """Desired configuration (nq): the IK state; its joints are the servo targets."""
+        self.qdot_desired = np.zeros(model.nv)
+        """Desired velocity q̇* of the last tick (nv)."""
+        self.data.ctrl[:] = qpos[self._act_q]
+        mujoco.mj_forward(model, self.data)
+        self._start_time = 0.0
+        if self.options.settle_time > 0:
+            for _ in range(round(self.options.settle_time / model.opt.timestep)):
+                mujoco.mj_step(model, self.data)
+            self._after_physics()
+
+    # -- state ---------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def mass(self) -> float:
+        """Total mass [kg]."""
+        return self.pinocchio.mass
+
+    def measured_com(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured CoM position [m] and velocity [m/s] in the world (Pinocchio)."""
+        return self.pinocchio.com(self.data.qpos, self.data.qvel)
+
+    def sole_poses(self) -> tuple[SolePose, SolePose]:
+        """Measured (left, right) sole poses."""
+        return self._sole(self._left_site), self._sole(self._right_site)
+
+    def _sole(self, site: int) -> SolePose:
+        rot = self.data.site_xmat[site].reshape(3, 3).copy()
+        tilt = math.acos(max(-1.0, min(1.0, float(rot[2, 2]))))
+        return SolePose(self.data.site_xpos[site].copy(), yaw_of(rot), rot, tilt)
+
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Base position [m] and quaternion (w, x, y, z)."""
+        return self.data.xpos[self._base].copy(), self.data.xquat[self._base].copy()
+
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (nbody, 3) [m] and quaternions (nbody, 4) (w, x, y, z) of all bodies."""
+        return self.data.xpos.copy(), self.data.xquat.copy()
+
+    def contact_forces(self) -> tuple[SoleContact, SoleContact]:
+        """Terrain forces on the (left, right) sole during the last physics step, world frame."""
+        model, data = self.model, self.data
+        forces = {self._left_geom: np.zeros(3), self._right_geom: np.zeros(3)}
+        normals = {self._left_geom: 0.0, self._right_geom: 0.0}
+        points = {self._left_geom: 0, self._right_geom: 0}
+        f6 = np.zeros(6)
+        for i in range(data.ncon):
+            con = data.contact[i]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            if g2 in forces and self._terrain[g1]:
+                sole, sign = g2, 1.0
+            elif g1 in forces and self._terrain[g2]:
+                sole, sign = g1, -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(model, data, i, f6)
+            frame = con.frame.reshape(3, 3)
+            forces[sole] += sign * (frame.T @ f6[:3])
+            normals[sole] += float(f6[0])
+            points[sole] += 1
+        return tuple(  # type: ignore[return-value]
+            SoleContact(forces[g], normals[g], points[g])
+            for g in (self._left_geom, self._right_geom)
+        )
+
+    def terrain_contacts(self) -> list[str]:
+        """Names of the bodies, other than the soles, touching the terrain."""
+        model, data = self.model, self.data
+        names: list[str] = []
+        for i in range(data.ncon):
+            con = data.contact[i]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            for a, b in ((g1, g2), (g2, g1)):
+                if self._terrain[a] and not self._terrain[b]:
+                    if b not in (self._left_geom, self._right_geom):
+                        name = str(model.body(model.geom_bodyid[b]).name)
+                        if name not in names:
+                            names.append(name)
+        return names
+
+    def fall_reason(self) -> str | None:
+        """Why the robot is considered fallen, or None while it stands/walks."""
+        if not np.all(np.isfinite(self.data.qpos)):
+            return "the simulation state is not finite"
+        touching = self.terrain_contacts()
+        if touching:
+            return f"{', '.join(touching)} touched the terrain"
+        base, quat = self.base_pose()
+        left, right = self.sole_poses()
+        lowest = min(left.position[2], right.position[2])
+        height = base[2] - lowest
+        if height < self.options.fall_height:
+            return (
+                f"the base is {height:.2f} m above the lowest sole "
+                f"(below {self.options.fall_height:.2f} m)"
+            )
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, quat)
+        tilt = math.acos(max(-1.0, min(1.0, rot[8])))
+        if tilt > self.options.fall_tilt:
+            return f"the base is tilted {math.degrees(tilt):.0f} deg from upright"
+        return None
+
+    def timing(self) -> PlantTiming:
+        """Wall time spent so far."""
+        return PlantTiming(
+            self._ticks,
+            self._ik_time,
+            self._physics_time,
+            self._meas_time,
+            self.time - self._start_time,
+        )
+
+    # -- pushes --------------------------------------------------------------------
+
+    def apply_push(self, force: Sequence[float], start: float, duration: float) -> Push:
+        """Schedule a force on the base body (at its CoM) for ``duration`` from ``start``.
+
+        The force acts on the physics sub-steps whose midpoint lies in
+        [start, start + duration); :meth:`delivered_impulse` tells what was applied.
+
+        Args:
+            force: world-frame force [N], (3,).
+            start: start time [s], not in the past.
+            duration: duration [s], > 0.
+
+        Raises:
+            InputError: a malformed force, a non-positive duration or a start in the past.
+        """
+        f = np.asarray(force, dtype=float).reshape(-1)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise InputError(f"push force must be 3 finite numbers [N], got {force!r}")
+        if not duration > 0:
+            raise InputError(f"push duration must be > 0 [s], got {duration}")
+        if start < self.time - 1e-12:
+            raise InputError(f"push start {start} s is before the current time {self.time} s")
+        push = Push(f, float(start), float(duration))
+        self._pushes.append(_PushState(push))
+        return push
+
+    def delivered_impulse(self) -> list[tuple[Push, np.ndarray]]:
+        """Each scheduled push with the impulse actually applied so far [N s]."""
+        return [(s.push, s.delivered.copy()) for s in self._pushes]
+
+    def _push_force(self, t: float, dt: float) -> np.ndarray:
+        total = np.zeros(3)
+        mid = t + 0.5 * dt
+        for state in self._pushes:
+            p = state.push
+            if p.start <= mid < p.start + p.duration:
+                total += p.force
+                state.delivered += p.force * dt
+        return total
+
+    # -- stepping ------------------------------------------------------------------
+
+    def step(self, ref: WholeBodyReference, dt_control: float = 0.01) -> WholeBodySolution:
+        """Run one control tick: IK at the measured state, then physics for ``dt_control``.
+
+        Args:
+            ref: whole-body reference of this tick.
+            dt_control: control period [s], a multiple of the physics step.
+
+        Raises:
+            InputError: a control period that is not a positive multiple of the physics step.
+            SolverError: the IK failed, or MuJoCo found the state diverging (it would
+                reset the simulation).
+        """
+        model, data = self.model, self.data
+        h = model.opt.timestep
+        n_sub = round(dt_control / h)
+        if n_sub < 1 or abs(n_sub * h - dt_control) > 1e-9:
+            raise InputError(
+                f"control period {dt_control} s is not a positive multiple of the physics "
+                f"step {h} s"
+            )
+        t0 = time.perf_counter()
+        sol = self.controller.solve(data.qpos, ref, dt_control)
+        t1 = time.perf_counter()
+        qdot = sol.velocity
+        self.qdot_desired = qdot
+        joints_qdot = qdot[self._act_v]
+        ff = self._kv_over_kp * joints_qdot
+        # anti wind-up: the targets stay within a bound of the measured joints
+        q_meas = data.qpos[self._act_q]
+        bound = self.options.max_tracking_error
+        q_start = np.clip(self.q_desired[self._act_q], q_meas - bound, q_meas + bound)
+        for i in range(n_sub):
+            # the servo targets move along q̇* through the control period
+            data.ctrl[:] = q_start + ((i + 1) * h) * joints_qdot + ff
+            if self._pushes:
+                data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
+            mujoco.mj_step(model, data)
+            self._check_warnings()
+        self.q_desired[self._free_q] = data.qpos[self._free_q]
+        self.q_desired[self._act_q] = q_start + dt_control * joints_qdot
+        data.xfrc_applied[self._base, :3] = 0.0
+        t2 = time.perf_counter()
+        self._after_physics()
+        t3 = time.perf_counter()
+        self._ik_time += t1 - t0
+        self._physics_time += t2 - t1
+        self._meas_time += t3 - t2
+        self._ticks += 1
+        self.last_solution = sol
+        return sol
+
+    def _after_physics(self) -> None:
+        """Positions of bodies/sites for the final state (mj_step leaves them one step old)."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    def _check_warnings(self) -> None:
+        counts = np.array([w.number for w in self.data.warning])
+        if np.array_equal(counts, self._warnings_seen):
+            return
+        new = np.nonzero(counts > self._warnings_seen)[0]
+        self._warnings_seen = counts
+        for i in new:
+            kind = mujoco.mjtWarning(int(i))
+            info = self.data.warning[i].lastinfo
+            message = f"MuJoCo warning {kind.name} (info {info}) at t = {self.time:.3f} s"
+            self.mujoco_warnings.append(message)
+            log.warning(message)
+            if kind in _DIVERGENCE:
+                raise SolverError(message + ": the physics diverged and MuJoCo reset the state")
+
+
+def _sole_ref(pose: PoseLike | SoleReference) -> SoleReference:
+    if isinstance(pose, SoleReference):
+        return pose
+    try:
+        return SoleReference(position=np.asarray(pose.position, dtype=float), yaw=float(pose.yaw))
+    except AttributeError as exc:
+        raise InputError(f"a sole pose needs .position and .yaw, got {pose!r}") from exc
