@@ -36,7 +36,42 @@ def cop(plant):
     return (acc / tot if tot > 1 else np.full(2, np.nan)), tot
 
 
-def run(gains=None, robot=None, nsteps=6, length=0.15, width=0.2, tds=0.4, tss=0.7, out="/tmp/diag.png", quiet=False):
+class ClosedLoop:
+    """An MPC stand-in: a LIP reference state driven by DCM tracking of the plan,
+    corrected toward the measured CoM position/velocity with gains lc, lv per tick."""
+
+    def __init__(self, walk, c0, k_dcm=2.0, lc=1.0, lv=1.0, desired=False):
+        self.walk, self.k, self.lc, self.lv, self.desired = walk, k_dcm, lc, lv, desired
+        self.c = np.asarray(c0, float)[:2].copy()
+        self.v = np.zeros(2)
+
+    def __call__(self, ref, plant, dt=0.01):
+        from fapa.kinematics import WholeBodyReference
+        walk, eta = self.walk, self.walk.eta
+        if self.desired:
+            q = plant.data.qpos.copy()
+            v = plant.data.qvel.copy()
+            q[plant._act_q] = plant.q_desired[plant._act_q]
+            v[plant._act_v] = plant.qdot_desired[plant._act_v]
+            cm, vm = plant.pinocchio.com(q, v)
+        else:
+            cm, vm = plant.measured_com()
+        self.c += self.lc * (cm[:2] - self.c)
+        self.v += self.lv * (vm[:2] - self.v)
+        k = min(int(round(plant.time / walk.dt)), len(walk.ts) - 1)
+        xi = self.c + self.v / eta
+        zmp = walk.zmp[k] + (1.0 + self.k / eta) * (xi - walk.xu[k])
+        acc = eta**2 * (self.c - zmp)
+        com = ref.com.copy(); vel = ref.com_velocity.copy()
+        com[:2] = self.c
+        vel[:2] = self.v + acc * dt
+        # advance the internal state to the next tick
+        self.c = self.c + self.v * dt + 0.5 * acc * dt**2
+        self.v = self.v + acc * dt
+        return WholeBodyReference(com=com, com_velocity=vel, left=ref.left, right=ref.right, support=ref.support)
+
+
+def run(gains=None, robot=None, nsteps=6, length=0.15, width=0.2, tds=0.4, tss=0.7, out="/tmp/diag.png", quiet=False, closed=0.0, lc=1.0, lv=1.0, desired=0):
     robot = robot or load_robot("talos")
     w = width / 2
     left0 = np.array([0.0, w, 0.0])
@@ -53,8 +88,11 @@ def run(gains=None, robot=None, nsteps=6, length=0.15, width=0.2, tds=0.4, tss=0
     walk = ScriptedWalk(left0, right0, steps, c0, robot.com_height, t_ds=tds, t_ss=tss, swing_height=robot.swing_height)
     rows = []
     fall = None
+    cl = ClosedLoop(walk, c0, closed, lc, lv, bool(desired)) if closed else None
     for k in range(int(walk.T / 0.01)):
         ref = walk.reference(plant.time)
+        if cl is not None:
+            ref = cl(ref, plant)
         plant.step(ref)
         c, v = plant.measured_com()
         lp, rp = plant.sole_poses()

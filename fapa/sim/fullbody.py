@@ -87,7 +87,7 @@ class SoleContact:
 
 
 @dataclass(frozen=True)
-class Push:
+class ForcePush:
     """A force on the base body held for a duration.
 
     Attributes:
@@ -108,7 +108,7 @@ class Push:
 
 @dataclass
 class _PushState:
-    push: Push
+    push: ForcePush
     delivered: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
@@ -195,6 +195,10 @@ class FullBodyPlant:
         self._right_site = model.site(mjcf.RIGHT_SOLE_SITE).id
         self._base = model.body(self.controller.config.base_body).id
         self._terrain = model.geom_bodyid == 0
+        self._sole_index = {self._left_geom: 0, self._right_geom: 1}
+        self._f6 = np.zeros(6)
+        self._impulse = np.zeros((2, 3))
+        self._sole_bodies = model.geom_bodyid[[self._left_geom, self._right_geom]]
         self._act_q = model.jnt_qposadr[model.actuator_trnid[:, 0]]
         free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
         self._free_q = slice(int(model.jnt_qposadr[free]), int(model.jnt_qposadr[free]) + 7)
@@ -202,7 +206,7 @@ class FullBodyPlant:
         kp = model.actuator_gainprm[:, 0]
         self._kv_over_kp = -model.actuator_biasprm[:, 2] / kp
         self._pushes: list[_PushState] = []
-        self._warnings_seen = np.zeros(len(self.data.warning), dtype=int)
+        self._warnings_seen = self.data.warning.number.copy()
         self.mujoco_warnings: list[str] = []
         """MuJoCo warnings raised during the simulation (messages)."""
         self._ik_time = 0.0
@@ -265,31 +269,49 @@ class FullBodyPlant:
         """World positions (nbody, 3) [m] and quaternions (nbody, 4) (w, x, y, z) of all bodies."""
         return self.data.xpos.copy(), self.data.xquat.copy()
 
+    def _sole_forces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World forces (2, 3) [N], normal sums (2,) [N] and contact counts (2,) on the soles."""
+        model, data = self.model, self.data
+        forces = np.zeros((2, 3))
+        normals = np.zeros(2)
+        points = np.zeros(2, dtype=int)
+        ncon = data.ncon
+        if ncon == 0:
+            return forces, normals, points
+        geoms = data.contact.geom[:ncon]
+        frames = data.contact.frame[:ncon]
+        f6 = self._f6
+        for i in range(ncon):
+            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
+            side = self._sole_index.get(g2, -1)
+            sign = 1.0
+            if side < 0 or not self._terrain[g1]:
+                side = self._sole_index.get(g1, -1)
+                sign = -1.0
+                if side < 0 or not self._terrain[g2]:
+                    continue
+            mujoco.mj_contactForce(model, data, i, f6)
+            forces[side] += sign * (frames[i].reshape(3, 3).T @ f6[:3])
+            normals[side] += f6[0]
+            points[side] += 1
+        return forces, normals, points
+
     def contact_forces(self) -> tuple[SoleContact, SoleContact]:
         """Terrain forces on the (left, right) sole during the last physics step, world frame."""
-        model, data = self.model, self.data
-        forces = {self._left_geom: np.zeros(3), self._right_geom: np.zeros(3)}
-        normals = {self._left_geom: 0.0, self._right_geom: 0.0}
-        points = {self._left_geom: 0, self._right_geom: 0}
-        f6 = np.zeros(6)
-        for i in range(data.ncon):
-            con = data.contact[i]
-            g1, g2 = int(con.geom1), int(con.geom2)
-            if g2 in forces and self._terrain[g1]:
-                sole, sign = g2, 1.0
-            elif g1 in forces and self._terrain[g2]:
-                sole, sign = g1, -1.0
-            else:
-                continue
-            mujoco.mj_contactForce(model, data, i, f6)
-            frame = con.frame.reshape(3, 3)
-            forces[sole] += sign * (frame.T @ f6[:3])
-            normals[sole] += float(f6[0])
-            points[sole] += 1
-        return tuple(  # type: ignore[return-value]
-            SoleContact(forces[g], normals[g], points[g])
-            for g in (self._left_geom, self._right_geom)
+        forces, normals, points = self._sole_forces()
+        return (
+            SoleContact(forces[0], float(normals[0]), int(points[0])),
+            SoleContact(forces[1], float(normals[1]), int(points[1])),
         )
+
+    def contact_impulse(self) -> tuple[np.ndarray, np.ndarray]:
+        """Contact impulse on the (left, right) sole over the last control tick [N s], world.
+
+        Summed over the physics sub-steps (all contacts of the sole bodies: the
+        terrain, and the other foot if they touch); divided by the control
+        period it is the mean contact force of the tick.
+        """
+        return self._impulse[0].copy(), self._impulse[1].copy()
 
     def terrain_contacts(self) -> list[str]:
         """Names of the bodies, other than the soles, touching the terrain."""
@@ -341,7 +363,7 @@ class FullBodyPlant:
 
     # -- pushes --------------------------------------------------------------------
 
-    def apply_push(self, force: Sequence[float], start: float, duration: float) -> Push:
+    def apply_push(self, force: Sequence[float], start: float, duration: float) -> ForcePush:
         """Schedule a force on the base body (at its CoM) for ``duration`` from ``start``.
 
         The force acts on the physics sub-steps whose midpoint lies in
@@ -362,11 +384,11 @@ class FullBodyPlant:
             raise InputError(f"push duration must be > 0 [s], got {duration}")
         if start < self.time - 1e-12:
             raise InputError(f"push start {start} s is before the current time {self.time} s")
-        push = Push(f, float(start), float(duration))
+        push = ForcePush(f, float(start), float(duration))
         self._pushes.append(_PushState(push))
         return push
 
-    def delivered_impulse(self) -> list[tuple[Push, np.ndarray]]:
+    def delivered_impulse(self) -> list[tuple[ForcePush, np.ndarray]]:
         """Each scheduled push with the impulse actually applied so far [N s]."""
         return [(s.push, s.delivered.copy()) for s in self._pushes]
 
@@ -413,13 +435,17 @@ class FullBodyPlant:
         q_meas = data.qpos[self._act_q]
         bound = self.options.max_tracking_error
         q_start = np.clip(self.q_desired[self._act_q], q_meas - bound, q_meas + bound)
+        self._impulse[:] = 0.0
         for i in range(n_sub):
             # the servo targets move along q̇* through the control period
             data.ctrl[:] = q_start + ((i + 1) * h) * joints_qdot + ff
             if self._pushes:
                 data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
             mujoco.mj_step(model, data)
-            self._check_warnings()
+            # the contact forces left in data are those that acted over this step
+            mujoco.mj_rnePostConstraint(model, data)
+            self._impulse += h * data.cfrc_ext[self._sole_bodies, 3:]
+        self._check_warnings()
         self.q_desired[self._free_q] = data.qpos[self._free_q]
         self.q_desired[self._act_q] = q_start + dt_control * joints_qdot
         data.xfrc_applied[self._base, :3] = 0.0
@@ -439,7 +465,7 @@ class FullBodyPlant:
         mujoco.mj_comPos(self.model, self.data)
 
     def _check_warnings(self) -> None:
-        counts = np.array([w.number for w in self.data.warning])
+        counts = self.data.warning.number.copy()
         if np.array_equal(counts, self._warnings_seen):
             return
         new = np.nonzero(counts > self._warnings_seen)[0]

@@ -332,6 +332,9 @@ def _add_servos(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
         )
         act.set_to_position(kp=group.kp, kv=group.kv)
         act.ctrllimited = 0
+        if joint.actfrclimited:  # the URDF effort: the servo torque saturates there
+            act.forcelimited = 1
+            act.forcerange = list(joint.actfrcrange)
 
 
 def _add_excludes(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:

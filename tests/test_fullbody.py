@@ -1,0 +1,281 @@
+"""The full-body Talos stands, walks and is pushed in MuJoCo physics (free base, real contacts)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fapa.errors import InputError
+from fapa.kinematics import SoleReference, WholeBodyReference
+from fapa.robot import GRAVITY, load_robot
+from fapa.sim.fullbody import FullBodyPlant
+
+WIDTH = 0.2  # distance between the sole centres [m]
+LEFT = SoleReference(np.array([0.0, WIDTH / 2, 0.0]))
+RIGHT = SoleReference(np.array([0.0, -WIDTH / 2, 0.0]))
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return load_robot("talos")
+
+
+def _stand_ref(plant: FullBodyPlant) -> WholeBodyReference:
+    com, _ = plant.measured_com()
+    return WholeBodyReference(com=com, com_velocity=np.zeros(3), left=LEFT, right=RIGHT)
+
+
+class _Walk:
+    """Hand-made walk: LIP CoM from a ZMP that moves between the feet in double
+    support; quintic/cosine swing arcs. Steps alternate, starting with the right."""
+
+    def __init__(self, com0, com_height, targets, t_ds=0.4, t_ss=0.7, t0=0.5, h=0.05):
+        self.eta = math.sqrt(GRAVITY / com_height)
+        self.t_ds, self.t_ss, self.t0, self.h = t_ds, t_ss, t0, h
+        self.z = float(com0[2])
+        feet = {"left": LEFT.position, "right": RIGHT.position}
+        self.steps = []  # (swing side, from, to)
+        for i, target in enumerate(targets):
+            side = "right" if i % 2 == 0 else "left"
+            self.steps.append((side, feet[side].copy(), np.asarray(target, float)))
+            feet[side] = np.asarray(target, float)
+        self.final = feet
+        self.duration = t0 + len(targets) * (t_ds + t_ss) + t_ds + 1.0
+        step = 0.001
+        ts = np.arange(0.0, self.duration + step, step)
+        zmp = np.array([self._zmp(t) for t in ts])
+        lam = math.exp(-self.eta * step)
+        xu = zmp.copy()
+        for k in range(len(ts) - 2, -1, -1):
+            xu[k] = lam * xu[k + 1] + (1 - lam) * zmp[k]
+        xc = np.empty_like(zmp)
+        xc[0] = np.asarray(com0, float)[:2]
+        for k in range(len(ts) - 1):
+            xc[k + 1] = xu[k] + (xc[k] - xu[k]) * lam
+        self.step, self.xc, self.vc = step, xc, self.eta * (xu - xc)
+
+    def _phase(self, t):
+        """(index of the step, 'ds' | 'ss' | 'end', phase fraction)."""
+        tt = t - self.t0
+        if tt < 0:
+            return -1, "ds", 0.0
+        period = self.t_ds + self.t_ss
+        i = int(tt // period)
+        if i >= len(self.steps):
+            n = len(self.steps)
+            return n, "end", min(1.0, (tt - n * period) / self.t_ds)
+        r = tt - i * period
+        if r < self.t_ds:
+            return i, "ds", r / self.t_ds
+        return i, "ss", (r - self.t_ds) / self.t_ss
+
+    def _zmp(self, t):
+        i, phase, s = self._phase(t)
+        mid0 = 0.5 * (LEFT.position + RIGHT.position)[:2]
+        if i < 0:
+            return mid0
+
+        def stance_of(k):
+            side = "left" if self.steps[k][0] == "right" else "right"
+            for j in range(k - 1, -1, -1):
+                if self.steps[j][0] == side:
+                    return self.steps[j][2][:2]
+            return (LEFT if side == "left" else RIGHT).position[:2]
+
+        prev = mid0 if i == 0 else stance_of(i - 1)
+        if phase == "end":
+            end = 0.5 * (self.final["left"] + self.final["right"])[:2]
+            return (1 - s) * stance_of(len(self.steps) - 1) + s * end
+        cur = stance_of(i)
+        return (1 - s) * prev + s * cur if phase == "ds" else cur
+
+    def reference(self, t):
+        k = min(int(round(t / self.step)), len(self.xc) - 1)
+        com = np.array([*self.xc[k], self.z])
+        vel = np.array([*self.vc[k], 0.0])
+        i, phase, s = self._phase(t)
+        feet = {"left": LEFT, "right": RIGHT}
+        for j, (side, _, to) in enumerate(self.steps):
+            if j < i or (j == i and phase == "end"):
+                feet[side] = SoleReference(to)
+        support = "double"
+        if phase == "ss":
+            side, p0, p1 = self.steps[i]
+            sh = 10 * s**3 - 15 * s**4 + 6 * s**5
+            dsh = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.t_ss
+            pos = p0 + sh * (p1 - p0)
+            vel_sw = dsh * (p1 - p0)
+            pos[2] += self.h * 0.5 * (1 - math.cos(2 * math.pi * s))
+            vel_sw[2] += self.h * math.pi * math.sin(2 * math.pi * s) / self.t_ss
+            feet[side] = SoleReference(pos, 0.0, vel_sw)
+            support = "left" if side == "right" else "right"
+        return WholeBodyReference(com, vel, feet["left"], feet["right"], support)  # type: ignore[arg-type]
+
+    def landing_time(self, j):
+        """Middle of the double support after step j lands [s]."""
+        return self.t0 + (j + 1) * (self.t_ds + self.t_ss) + 0.5 * self.t_ds
+
+
+@pytest.fixture(scope="module")
+def stood(talos):
+    plant = FullBodyPlant(talos, LEFT, RIGHT)
+    ref = _stand_ref(plant)
+    heights, coms = [], []
+    for _ in range(round(2.0 / DT)):
+        plant.step(ref, DT)
+        heights.append(plant.base_pose()[0][2])
+        coms.append(plant.measured_com()[0])
+    return plant, np.array(heights), np.array(coms)
+
+
+def test_it_stands_two_seconds_without_warnings(stood):
+    plant, heights, _ = stood
+    assert plant.time == pytest.approx(2.0)
+    assert plant.mujoco_warnings == []
+    assert plant.fall_reason() is None
+    assert heights.max() - heights.min() < 0.01
+
+
+def test_the_com_stays_between_the_feet(stood):
+    plant, _, coms = stood
+    assert np.all(np.abs(coms[:, 1]) < 0.5 * WIDTH)
+    assert np.all(np.abs(coms[:, 0]) < 0.02)
+
+
+def test_the_soles_carry_the_weight(stood, talos):
+    plant, _, _ = stood
+    left, right = plant.contact_forces()
+    assert left.points > 0 and right.points > 0
+    assert left.force[2] + right.force[2] == pytest.approx(talos.mass * GRAVITY, rel=0.05)
+    li, ri = plant.contact_impulse()
+    assert (li + ri)[2] == pytest.approx(talos.mass * GRAVITY * DT, rel=0.05)
+    assert abs(left.force[2] - right.force[2]) < 0.1 * talos.mass * GRAVITY
+
+
+def test_body_poses_are_batched(stood):
+    plant, _, _ = stood
+    pos, quat = plant.body_poses()
+    assert pos.shape == (plant.model.nbody, 3) and quat.shape == (plant.model.nbody, 4)
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def walked(talos):
+    plant = FullBodyPlant(talos, LEFT, RIGHT)
+    com0, _ = plant.measured_com()
+    targets = [
+        [0.15, -0.1, 0.0],
+        [0.30, 0.1, 0.0],
+        [0.45, -0.1, 0.0],
+        [0.60, 0.1, 0.0],
+        [0.60, -0.1, 0.0],
+    ]
+    walk = _Walk(com0, talos.com_height, targets, h=talos.swing_height)
+    landings = []
+    j = 0
+    reason = None
+    while plant.time < walk.duration - 1e-9:
+        plant.step(walk.reference(plant.time), DT)
+        reason = plant.fall_reason()
+        if reason:
+            break
+        if j < len(targets) and plant.time >= walk.landing_time(j) - 1e-9:
+            side = walk.steps[j][0]
+            pose = plant.sole_poses()[0 if side == "left" else 1]
+            landings.append((side, pose, np.asarray(targets[j])))
+            j += 1
+    return plant, landings, reason
+
+
+def test_a_scripted_walk_does_not_fall(walked):
+    plant, landings, reason = walked
+    assert reason is None
+    assert len(landings) == 5
+    assert plant.mujoco_warnings == []
+
+
+def test_every_foot_lands_on_its_target(walked):
+    _, landings, _ = walked
+    sides = [side for side, _, _ in landings]
+    assert sides == ["right", "left", "right", "left", "right"]
+    for _, pose, target in landings:
+        assert np.linalg.norm(pose.position[:2] - target[:2]) < 0.02
+        assert abs(pose.yaw) < 0.05
+        assert pose.tilt < 0.05
+        assert abs(pose.position[2] - target[2]) < 0.005
+
+
+def test_the_walk_ends_with_the_com_between_the_feet(walked):
+    plant, _, _ = walked
+    com, vel = plant.measured_com()
+    left, right = plant.sole_poses()
+    mid = 0.5 * (left.position + right.position)
+    assert np.linalg.norm(com[:2] - mid[:2]) < 0.03
+    assert np.linalg.norm(vel) < 0.05
+
+
+def _push(talos, force, duration, start=0.3):
+    plant = FullBodyPlant(talos, LEFT, RIGHT)
+    ref = _stand_ref(plant)
+    plant.apply_push(force, start, duration)
+    contact = np.zeros(3)
+    v0 = v1 = np.zeros(3)
+    while plant.time < start + duration + 0.5:
+        t = plant.time
+        if abs(t - start) < 1e-9:
+            v0 = plant.measured_com()[1]
+        plant.step(ref, DT)
+        if start - 1e-9 <= t < start + duration - 1e-9:
+            li, ri = plant.contact_impulse()
+            contact += li + ri
+        if abs(plant.time - (start + duration)) < 1e-9:
+            v1 = plant.measured_com()[1]
+    return plant, v1 - v0, contact
+
+
+def test_a_push_delivers_its_impulse_and_the_momentum_balances(talos):
+    force, duration = np.array([200.0, 0.0, 0.0]), 0.1
+    plant, dv, contact = _push(talos, force, duration)
+    ((push, delivered),) = plant.delivered_impulse()
+    np.testing.assert_allclose(delivered, force * duration, atol=1e-9)
+    np.testing.assert_allclose(push.impulse, force * duration)
+    gravity = np.array([0.0, 0.0, -GRAVITY]) * plant.mass * duration
+    np.testing.assert_allclose(plant.mass * dv, delivered + contact + gravity, atol=0.05)
+    # the stiff stance sends part of the push into the ground through the feet
+    assert 0.4 < dv[0] * plant.mass / delivered[0] < 1.0
+    assert plant.fall_reason() is None
+
+
+def test_a_short_push_changes_the_com_velocity_by_impulse_over_mass(talos):
+    force, duration = np.array([0.0, -1000.0, 0.0]), 0.02
+    plant, dv, _ = _push(talos, force, duration)
+    expected = force * duration / plant.mass
+    assert dv[1] == pytest.approx(expected[1], rel=0.2)
+    assert plant.fall_reason() is None
+
+
+def test_a_strong_push_is_reported_as_a_fall(talos):
+    plant = FullBodyPlant(talos, LEFT, RIGHT)
+    ref = _stand_ref(plant)
+    plant.apply_push([900.0, 0.0, 0.0], 0.1, 0.2)
+    reason = None
+    while plant.time < 3.0 and reason is None:
+        plant.step(ref, DT)
+        reason = plant.fall_reason()
+    assert reason is not None
+    assert "touched the terrain" in reason or "base" in reason
+
+
+def test_bad_pushes_and_periods_are_rejected(stood):
+    plant, _, _ = stood
+    with pytest.raises(InputError, match="duration"):
+        plant.apply_push([1.0, 0.0, 0.0], plant.time + 1.0, 0.0)
+    with pytest.raises(InputError, match="before"):
+        plant.apply_push([1.0, 0.0, 0.0], plant.time - 1.0, 0.1)
+    with pytest.raises(InputError, match="3 finite"):
+        plant.apply_push([1.0, 0.0], plant.time + 1.0, 0.1)
+    with pytest.raises(InputError, match="multiple"):
+        plant.step(_stand_ref(plant), 0.0105)
