@@ -93,7 +93,7 @@ class _Walk:
         return (1 - s) * prev + s * cur if phase == "ds" else cur
 
     def reference(self, t):
-        k = min(int(round(t / self.step)), len(self.xc) - 1)
+        k = min(round(t / self.step), len(self.xc) - 1)
         com = np.array([*self.xc[k], self.z])
         vel = np.array([*self.vc[k], 0.0])
         i, phase, s = self._phase(t)
@@ -140,7 +140,7 @@ def test_it_stands_two_seconds_without_warnings(stood):
 
 
 def test_the_com_stays_between_the_feet(stood):
-    plant, _, coms = stood
+    _, _, coms = stood
     assert np.all(np.abs(coms[:, 1]) < 0.5 * WIDTH)
     assert np.all(np.abs(coms[:, 0]) < 0.02)
 

@@ -104,6 +104,19 @@ def test_no_self_contact_at_the_walking_posture(talos, model):
     assert pairs == []
 
 
+def test_no_self_contact_at_the_half_sitting_posture(model):
+    import example_robot_data
+
+    loaded = example_robot_data.load("talos")
+    data = mujoco.MjData(model)
+    for j in range(2, loaded.model.njoints):
+        name = loaded.model.names[j]
+        data.qpos[model.joint(name).qposadr[0]] = loaded.q0[loaded.model.joints[j].idx_q]
+    data.qpos[2] = 2.0
+    mujoco.mj_forward(model, data)
+    assert data.ncon == 0
+
+
 def test_visual_meshes_come_with_their_bodies(model):
     meshes = mjcf.visual_meshes(model)
     assert len(meshes) > 30

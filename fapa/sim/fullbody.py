@@ -50,8 +50,10 @@ _DIVERGENCE = (
 class PoseLike(Protocol):
     """Anything with a ``position`` (3,) [m] and a ``yaw`` [rad]."""
 
-    position: np.ndarray
-    yaw: float
+    @property
+    def position(self) -> np.ndarray: ...
+    @property
+    def yaw(self) -> float: ...
 
 
 @dataclass(frozen=True)

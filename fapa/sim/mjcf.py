@@ -64,12 +64,16 @@ GROUND_GEOM = "ground"
 class BlockLike(Protocol):
     """A terrain block: centre ``x, y``, size ``lx, ly``, TOP height ``z`` [m]; ``yaw`` [rad]."""
 
-    x: float
-    y: float
-    lx: float
-    ly: float
-    z: float
-    yaw: float
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def lx(self) -> float: ...
+    @property
+    def ly(self) -> float: ...
+    @property
+    def z(self) -> float: ...
 
 
 @dataclass(frozen=True)
