@@ -310,13 +310,13 @@ def hessian(params: MpcParams) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class AxisSolution:
-    """Solution of one axis QP by :class:`StructuredSolver`.
+class StructuredSolution:
+    """Solution of the axis QPs by :class:`StructuredSolver`.
 
     Attributes:
         found: the KKT conditions hold (primal bounds and multiplier signs).
-        x: (C,) predicted ZMP positions [m].
-        active: (C,) −1 at the lower bound, +1 at the upper, 0 free.
+        x: (C, m) predicted ZMP positions [m], one column per axis.
+        active: (C, m) −1 at the lower bound, +1 at the upper, 0 free.
         iterations: active-set iterations.
     """
 
@@ -328,17 +328,18 @@ class AxisSolution:
 
 @dataclass
 class StructuredSolver:
-    """Exact primal–dual active-set solver for one IS-MPC axis QP.
+    """Exact primal–dual active-set solver for the IS-MPC axis QPs.
 
-    Solves min ½ Xᵀ H X + gᵀ X subject to l ≤ X ≤ u and aᵀ X = b, with the
-    constant H and a of IS-MPC, by the primal–dual active-set method
-    (Hintermüller, Ito and Kunisch, 2002). Every iteration is an equality-
-    constrained QP whose bounds are fixed at the current active set, solved in
-    the range space with the precomputed H⁻¹: only a (k+1)-square system for
-    k active bounds. It stops when the active set repeats, which is exactly the
-    KKT point; the active set of the previous tick, shifted by one sample, is
-    the warm start. If it does not settle within ``max_iter`` iterations it
-    reports ``found=False`` and the caller falls back to proxsuite.
+    Solves, for every column j (axis), min ½ Xⱼᵀ H Xⱼ + gⱼᵀ Xⱼ subject to
+    lⱼ ≤ Xⱼ ≤ uⱼ and aᵀ Xⱼ = bⱼ, with the constant H and a of IS-MPC, by the
+    primal–dual active-set method (Hintermüller, Ito and Kunisch, 2002). Each
+    iteration is the equality-constrained QP with the bounds of the current
+    active set fixed, solved in the range space with the precomputed H⁻¹: a
+    (k+m)-square system for k active bounds, all axes at once. It stops when
+    the active set repeats, which is exactly the KKT point (checked); the
+    previous tick's active set, shifted by one sample, is the warm start. If it
+    does not settle within ``max_iter`` iterations it reports ``found=False``
+    and the caller falls back to proxsuite.
     """
 
     H: np.ndarray
@@ -348,71 +349,81 @@ class StructuredSolver:
     _hinv: np.ndarray = field(init=False, repr=False)
     _ha: np.ndarray = field(init=False, repr=False)
     _aha: float = field(init=False, repr=False)
+    _c: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._hinv = np.linalg.inv(self.H)
-        self._hinv = 0.5 * (self._hinv + self._hinv.T)
+        hinv = np.linalg.inv(self.H)
+        self._hinv = np.ascontiguousarray(0.5 * (hinv + hinv.T))
         self._ha = self._hinv @ self.a
         self._aha = float(self.a @ self._ha)
+        self._c = float(np.max(np.diag(self.H)))
 
     def solve(
         self,
         g: np.ndarray,
-        b: float,
+        b: np.ndarray,
         lower: np.ndarray,
         upper: np.ndarray,
         active: np.ndarray | None = None,
-    ) -> AxisSolution:
-        """Solve one axis QP; ``active`` is the warm-start active set (−1/0/+1)."""
-        n = g.size
+    ) -> StructuredSolution:
+        """Solve the axis QPs (columns of g, lower, upper; entries of b).
+
+        Args:
+            g: (C, m) gradients.
+            b: (m,) right-hand sides of aᵀ X = b.
+            lower: (C, m) lower bounds.
+            upper: (C, m) upper bounds.
+            active: (C, m) warm-start active set (−1/0/+1), or None.
+        """
+        n, m = g.shape
         hinv, ha = self._hinv, self._ha
         y = hinv @ g
-        state = np.zeros(n, dtype=np.int8) if active is None else active.astype(np.int8)
-        scale = 1.0 / max(float(np.max(np.diag(self.H))), 1e-12)
-        x = np.zeros(n)
+        ay = self.a @ y
+        state = np.zeros((n, m), dtype=np.int8) if active is None else active.astype(np.int8)
+        x = np.zeros((n, m))
+        eye_m = np.eye(m)
         for it in range(1, self.max_iter + 1):
-            idx = np.flatnonzero(state)
-            fixed = np.where(state[idx] < 0, lower[idx], upper[idx])
-            k = idx.size
-            # Range-space KKT system for the constraints [a, e_idx]ᵀ X = [b, fixed].
-            kmat = np.empty((k + 1, k + 1))
-            kmat[0, 0] = self._aha
-            kmat[0, 1:] = ha[idx]
-            kmat[1:, 0] = ha[idx]
-            kmat[1:, 1:] = hinv[np.ix_(idx, idx)]
-            rhs = np.empty(k + 1)
-            rhs[0] = b + float(self.a @ y)
-            rhs[1:] = fixed + y[idx]
+            ii, jj = np.nonzero(state)
+            k = ii.size
+            fixed = np.where(state[ii, jj] < 0, lower[ii, jj], upper[ii, jj])
+            same = jj[:, None] == jj[None, :]
+            onehot = eye_m[jj]  # (k, m)
+            # Range-space KKT system for [a per axis, e_(i,j) per active bound].
+            kmat = np.empty((m + k, m + k))
+            kmat[:m, :m] = self._aha * eye_m
+            kmat[m:, :m] = ha[ii, None] * onehot
+            kmat[:m, m:] = kmat[m:, :m].T
+            kmat[m:, m:] = hinv[np.ix_(ii, ii)] * same
+            rhs = np.concatenate([b + ay, fixed + y[ii, jj]])
             try:
                 mu = np.linalg.solve(kmat, rhs)
             except np.linalg.LinAlgError:
-                return AxisSolution(False, x, state, it)
-            x = mu[0] * ha - y
+                return StructuredSolution(False, x, state, it)
+            x = ha[:, None] * mu[None, :m] - y
             if k:
-                x += hinv[:, idx] @ mu[1:]
-            # Bound multipliers: H X + g − ν a = Σ μ_j e_j, so λ_j = −μ_j (λ > 0 pushes down).
-            lam = np.zeros(n)
-            lam[idx] = -mu[1:]
-            new = np.zeros(n, dtype=np.int8)
-            new[lam + (x - upper) / scale > 0.0] = 1
-            new[lam + (x - lower) / scale < 0.0] = -1
+                x += hinv[ii].T @ (onehot * mu[m:, None])
+            # Bound multipliers: H X + g − ν a = Σ μ e, so λ = −μ (λ > 0 at an upper bound).
+            lam = np.zeros((n, m))
+            lam[ii, jj] = -mu[m:]
+            new = np.zeros((n, m), dtype=np.int8)
+            new[lam + self._c * (x - upper) > 0.0] = 1
+            new[lam + self._c * (x - lower) < 0.0] = -1
             if np.array_equal(new, state):
                 ok = bool(
-                    np.all(x >= lower - self.tol)
-                    and np.all(x <= upper + self.tol)
-                    and np.all(lam[state > 0] >= -self.tol)
-                    and np.all(lam[state < 0] <= self.tol)
+                    (x >= lower - self.tol).all()
+                    and (x <= upper + self.tol).all()
+                    and (lam[state > 0] >= -self.tol).all()
+                    and (lam[state < 0] <= self.tol).all()
                 )
-                return AxisSolution(ok, x, state, it)
+                return StructuredSolution(ok, x, state, it)
             state = new
-        return AxisSolution(False, x, state, self.max_iter)
+        return StructuredSolution(False, x, state, self.max_iter)
 
 
 @dataclass
 class _AxisSolver:
     qp: proxsuite.proxqp.dense.QP
     initialized: bool = False
-    active: np.ndarray | None = None
 
 
 BACKENDS = ("structured", "proxsuite")
@@ -443,6 +454,7 @@ class IsMpc:
     _a: np.ndarray = field(init=False, repr=False)
     _a_scale: float = field(init=False, repr=False)
     _structured: StructuredSolver = field(init=False, repr=False)
+    _active: np.ndarray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -472,7 +484,7 @@ class IsMpc:
         """Forget the warm start (e.g. after a discontinuity)."""
         for ax in self._axes:
             ax.initialized = False
-            ax.active = None
+        self._active = None
 
     def _solve_proxsuite(self, i: int, problem: MpcProblem) -> tuple[str, int, np.ndarray | None]:
         ax = self._axes[i]
@@ -493,27 +505,6 @@ class IsMpc:
             return st.name, iters, None
         return "SOLVED", iters, np.array(qp.results.x)
 
-    def _solve_structured(self, i: int, problem: MpcProblem) -> tuple[str, int, np.ndarray | None]:
-        ax = self._axes[i]
-        warm = None
-        if ax.active is not None:
-            warm = np.zeros_like(ax.active)
-            warm[:-1] = ax.active[1:]  # the horizon moved one sample forward
-        sol = self._structured.solve(
-            problem.gradient[:, i],
-            float(problem.rhs[i] * self._a_scale),
-            problem.lower[:, i],
-            problem.upper[:, i],
-            warm,
-        )
-        if sol.found:
-            ax.active = sol.active
-            return "SOLVED", sol.iterations, sol.x
-        ax.active = None
-        self.fallbacks += 1
-        log.debug("structured IS-MPC solver did not settle on axis %s; using proxsuite", AXES[i])
-        return self._solve_proxsuite(i, problem)
-
     def solve(self, problem: MpcProblem) -> MpcResult:
         """Solve the three axis QPs of ``problem``; never raises on solver failure.
 
@@ -525,24 +516,40 @@ class IsMpc:
         iters: list[int] = []
         xs = np.zeros((self.params.C, 3))
         found = True
-        margins = problem.feasibility.margins
-        for i in range(len(AXES)):
-            if self.backend == "structured":
-                if margins[i] < -1e-9:
-                    statuses.append("INFEASIBLE")
-                    iters.append(0)
-                    self._axes[i].active = None
-                    found = False
-                    continue
-                status, it, x = self._solve_structured(i, problem)
-            else:
-                status, it, x = self._solve_proxsuite(i, problem)
-            statuses.append(status)
-            iters.append(it)
-            if x is None:
+        if self.backend == "structured":
+            margins = problem.feasibility.margins
+            if np.any(margins < -1e-9):
+                # Eq. (9) is exact: no solve can succeed.
+                statuses = ["INFEASIBLE" if mg < -1e-9 else "NOT_SOLVED" for mg in margins]
+                iters = [0, 0, 0]
+                self._active = None
                 found = False
             else:
-                xs[:, i] = x
+                warm = None
+                if self._active is not None:
+                    warm = np.zeros_like(self._active)
+                    warm[:-1] = self._active[1:]  # the horizon moved one sample forward
+                sol = self._structured.solve(
+                    problem.gradient, problem.rhs * self._a_scale, problem.lower, problem.upper, warm
+                )
+                if sol.found:
+                    self._active = sol.active
+                    xs = sol.x
+                    statuses = ["SOLVED"] * 3
+                    iters = [sol.iterations] * 3
+                else:
+                    self._active = None
+                    self.fallbacks += 1
+                    log.debug("structured IS-MPC solver did not settle; using proxsuite")
+        if self.backend == "proxsuite" or (found and not statuses):
+            for i in range(len(AXES)):
+                status, it, x = self._solve_proxsuite(i, problem)
+                statuses.append(status)
+                iters.append(it)
+                if x is None:
+                    found = False
+                else:
+                    xs[:, i] = x
         solve_time = time.perf_counter() - t0
         if found:
             u_local = (xs[0, :] - problem.x0[:, 2]) / self.params.dt

@@ -1,0 +1,178 @@
+"""The ``fapa`` command.
+
+Exit codes: 0 when a run ran (whatever its outcome), 2 for bad input, 1 for an
+internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from fapa.errors import FapaError, InputError
+from fapa.sim.push import PUSH_FORMAT, parse_push
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+DEFAULT_PUSHES = ("4.5:6:-2,-1,0", "9.5:6:0,1,0")
+"""Pushes of the default run (used when no --push is given and no option
+changes the run from its default)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"fapa: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT)
+
+
+def _push(spec: str) -> object:
+    try:
+        return parse_push(spec)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``fapa`` command."""
+    parser = _Parser(
+        prog="fapa",
+        description="Feasibility-Aware Plan Adaptation: IS-MPC + FAPA humanoid gait generation.",
+    )
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run one closed-loop simulation")
+    r.add_argument("--scene", default=None, help="shipped scene name or path to a scene .toml")
+    r.add_argument("--plant", default=None, help="template (3D LIP) or a full-body robot (talos)")
+    r.add_argument("--robot", default=None, help="gait parameters to use (default: the plant's)")
+    r.add_argument("--adapt", default=None, help="none | f-fapa | v-fapa")
+    r.add_argument("--fapa-solver", default="default", help="FAPA solver (default, ipopt, bonmin, ...)")
+    r.add_argument("--mpc-solver", default="structured", help="IS-MPC QP backend: structured | proxsuite")
+    r.add_argument(
+        "--push",
+        action="append",
+        type=_push,
+        default=None,
+        metavar="SPEC",
+        help=f"a push, repeatable: {PUSH_FORMAT}",
+    )
+    r.add_argument("--no-push", action="store_true", help="no pushes (also none of the default run's)")
+    r.add_argument("--duration", type=float, default=None, help="stop after S seconds of sim time")
+    r.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
+    r.add_argument("--no-rrd", action="store_true", help="do not write a recording")
+    r.add_argument("--summary", type=Path, default=None, help="write the summary JSON here")
+
+    sub.add_parser("scenes", help="list the shipped scenes")
+    sub.add_parser("robots", help="list the shipped robots")
+    return parser
+
+
+def _summary_line(summary: dict[str, object]) -> str:
+    mpc = summary["mpc"]
+    assert isinstance(mpc, dict)
+    ms = mpc["solve_ms"]
+    line = (
+        f"{summary['outcome']}: t={summary['t_end']:.2f} s, "
+        f"steps {summary['steps_taken']}/{summary['steps_planned']}, "
+        f"MPC {ms['median']:.3f}/{ms['max']:.3f} ms (median/max), "
+        f"infeasible ticks {mpc['infeasible']}, RTF {summary['real_time_factor']}"
+    )
+    fapa = summary.get("fapa")
+    if isinstance(fapa, dict) and fapa.get("solves"):
+        fm = fapa["solve_ms"]
+        line += (
+            f", FAPA {fapa['solves']} solves / {fapa['adaptations']} adaptations / "
+            f"{fapa['failures']} failures, {fm['mean']:.2f}/{fm['max']:.2f} ms (mean/max)"
+        )
+    if summary.get("reason"):
+        line += f" — {summary['reason']}"
+    return line
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from fapa.run import RunConfig, run
+
+    default_run = all(
+        v is None for v in (args.scene, args.plant, args.robot, args.adapt, args.duration)
+    )
+    pushes = tuple(args.push or ())
+    if not pushes and default_run and not args.no_push:
+        pushes = tuple(parse_push(p) for p in DEFAULT_PUSHES)
+    if args.no_push:
+        pushes = ()
+    rrd = args.rrd
+    if rrd is None and not args.no_rrd:
+        rrd = Path("fapa.rrd")
+    if args.no_rrd:
+        rrd = None
+    config = RunConfig(
+        scene=args.scene or "stairs",
+        plant=args.plant or "template",
+        robot=args.robot,
+        adapt=args.adapt or "none",
+        fapa_solver=args.fapa_solver,
+        pushes=pushes,  # type: ignore[arg-type]
+        duration=args.duration,
+        rrd=rrd,
+        summary=args.summary,
+        mpc_backend=args.mpc_solver,
+    )
+    result = run(config)
+    print(_summary_line(result.summary))
+    if result.summary.get("rrd"):
+        print(f"recording: {result.summary['rrd']}")
+    return EXIT_INTERNAL if result.summary["outcome"] == "error" else EXIT_OK
+
+
+def _cmd_scenes() -> int:
+    from fapa.scene import available_scenes
+
+    rows = available_scenes()
+    width = max(len(n) for n, _ in rows)
+    for name, desc in rows:
+        print(f"{name:<{width}}  {desc}")
+    return EXIT_OK
+
+
+def _cmd_robots() -> int:
+    from fapa.robot import available_robots, load_robot
+
+    for name in available_robots():
+        print(f"{name:<10}  {load_robot(name).description}")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fapa`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "scenes":
+            return _cmd_scenes()
+        if args.command == "robots":
+            return _cmd_robots()
+        parser.print_help()
+        return EXIT_INPUT
+    except InputError as exc:
+        print(f"fapa: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except FapaError as exc:
+        print(f"fapa: internal error: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+    except KeyboardInterrupt:
+        print("fapa: interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,422 @@
+"""One run: a scene, a plant, an adaptation mode and pushes, closed loop at 100 Hz.
+
+The loop (DESIGN.md §1): every 10 ms IS-MPC is built from the measured CoM
+state and the current plan and solved; its first ZMP velocity drives the
+template plant directly, or gives the CoM reference of the full-body plant's
+kinematic controller. FAPA, when enabled, runs every 100 ms before the MPC and
+overrides the plan. A run ends ``completed``, ``infeasible`` (an IS-MPC QP had
+no solution: the run stops there), ``fell`` (full-body plants) or ``error``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from fapa.errors import FapaError, InputError
+from fapa.mpc import IsMpc, LipState, MpcParams
+from fapa.plan import Plan
+from fapa.robot import RobotParams, available_robots, load_robot
+from fapa.scene import load_scene
+from fapa.sim.push import Push
+from fapa.sim.template import TemplatePlant
+from fapa.swing import SwingState, swing_step
+from fapa.telemetry import SoleFrame, TickRecord
+from fapa.world import World
+
+log = logging.getLogger(__name__)
+
+OUTCOMES = ("completed", "infeasible", "fell", "error")
+ADAPT_MODES = ("none", "f-fapa", "v-fapa")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What to run.
+
+    Attributes:
+        scene: shipped scene name or path to a scene file.
+        plant: ``"template"`` (3D LIP) or a full-body robot name (``"talos"``).
+        robot: gait parameters to use; default: the plant's robot (template
+            robot for the template plant).
+        adapt: ``"none"``, ``"f-fapa"`` or ``"v-fapa"``.
+        fapa_solver: FAPA solver name (``"default"`` picks the fastest exact one).
+        pushes: pushes to apply.
+        duration: stop after this sim time [s]; default: the plan's end.
+        rrd: write a rerun recording here.
+        summary: write the summary JSON here.
+        mpc_backend: IS-MPC QP backend (see :data:`fapa.mpc.BACKENDS`).
+    """
+
+    scene: str = "empty"
+    plant: str = "template"
+    robot: str | None = None
+    adapt: str = "none"
+    fapa_solver: str = "default"
+    pushes: tuple[Push, ...] = ()
+    duration: float | None = None
+    rrd: Path | None = None
+    summary: Path | None = None
+    mpc_backend: str = "structured"
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the gait generator sends to a plant for one tick.
+
+    Attributes:
+        zmp_velocity: (3,) ZMP velocity [m/s] (template plant input).
+        com_reference: LIP state at the end of the tick (full-body CoM reference).
+        left: left sole reference.
+        right: right sole reference.
+        support: ``"double"``, ``"left"`` or ``"right"``.
+    """
+
+    zmp_velocity: np.ndarray
+    com_reference: LipState
+    left: SwingState
+    right: SwingState
+    support: str
+
+
+class Plant(Protocol):
+    """What the loop needs of a plant."""
+
+    mass: float
+
+    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured CoM position and velocity (3,), (3,) [m], [m/s]."""
+
+    def step(self, command: Command, dt: float) -> None:
+        """Advance the plant by dt [s]."""
+
+    def failure(self) -> str | None:
+        """Why the robot fell, if it did."""
+
+    def annotate(self) -> dict[str, Any]:
+        """Extra TickRecord fields (measured soles, contact forces, body poses)."""
+
+
+class _TemplateAdapter:
+    """The template plant behind the :class:`Plant` protocol."""
+
+    def __init__(self, eta: float, state: LipState, pushes: tuple[Push, ...]) -> None:
+        self.plant = TemplatePlant(eta, state, pushes)
+        self.mass = 1.0
+
+    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.plant.state
+        return s.com.copy(), s.com_velocity.copy()
+
+    def step(self, command: Command, dt: float) -> None:
+        self.plant.step(command.zmp_velocity, dt)
+
+    def failure(self) -> str | None:
+        return None
+
+    def annotate(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass
+class RunResult:
+    """A finished run.
+
+    Attributes:
+        summary: the summary (what the JSON holds).
+        ticks: the tick records, when kept.
+        plan: the plan as executed (after every override).
+        candidate: the candidate plan.
+        world: the world.
+    """
+
+    summary: dict[str, Any]
+    ticks: list[TickRecord] = field(default_factory=list)
+    plan: Plan | None = None
+    candidate: Plan | None = None
+    world: World | None = None
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {"median": 0.0, "p90": 0.0, "max": 0.0, "mean": 0.0, "std": 0.0}
+    a = np.asarray(values)
+    return {
+        "median": float(np.median(a)),
+        "p90": float(np.percentile(a, 90)),
+        "max": float(a.max()),
+        "mean": float(a.mean()),
+        "std": float(a.std()),
+    }
+
+
+def resolve_robot(config: RunConfig) -> RobotParams:
+    """The gait parameters of a run: ``config.robot``, else the plant's robot."""
+    name = config.robot or ("template" if config.plant == "template" else config.plant)
+    return load_robot(name)
+
+
+def check_config(config: RunConfig) -> None:
+    """Refuse a bad configuration before anything runs.
+
+    Raises:
+        InputError: unknown plant, robot, adaptation mode or bad duration.
+    """
+    plants = ["template", *[r for r in available_robots() if r != "template"]]
+    if config.plant not in plants:
+        raise InputError(f"unknown plant {config.plant!r}; available: {', '.join(plants)}")
+    if config.adapt not in ADAPT_MODES:
+        raise InputError(f"unknown adaptation {config.adapt!r}; available: {', '.join(ADAPT_MODES)}")
+    if config.duration is not None and not (config.duration > 0 and math.isfinite(config.duration)):
+        raise InputError(f"duration must be a positive number of seconds, got {config.duration}")
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    """Write the summary JSON atomically (complete or absent)."""
+    _atomic_write_text(path, json.dumps(summary, indent=2, sort_keys=False) + "\n")
+
+
+def run(
+    config: RunConfig,
+    keep_ticks: bool = False,
+    on_tick: Callable[[TickRecord], None] | None = None,
+) -> RunResult:
+    """Run one closed-loop simulation.
+
+    Bad input raises :class:`fapa.errors.InputError` before anything runs or is
+    written; everything that happens once the run started (an infeasible QP, a
+    fall, a solver or internal failure) is a recorded outcome.
+
+    Args:
+        config: what to run.
+        keep_ticks: keep every :class:`TickRecord` in the result.
+        on_tick: called with each tick record.
+    """
+    check_config(config)
+    robot = resolve_robot(config)
+    scene = load_scene(config.scene)
+    world, plan = scene.build(robot)
+    params = MpcParams.for_robot(robot)
+    mpc = IsMpc(params, backend=config.mpc_backend)
+    if config.adapt != "none":
+        raise InputError(f"adaptation {config.adapt!r} is not available yet")
+
+    recorder = None
+    if config.rrd is not None:
+        from fapa.viz import RunRecorder  # rerun only when a recording is asked for
+
+        recorder = RunRecorder(
+            Path(config.rrd), foot_length=robot.foot_length, foot_width=robot.foot_width
+        )
+        recorder.log_world(world)
+        recorder.log_candidate_plan(plan)
+
+    a0 = plan.anchor(0)
+    lip = LipState(
+        np.array([a0[0], a0[1], a0[2] + params.rest_height]), np.zeros(3), a0.copy()
+    )
+    plant: Plant = _TemplateAdapter(params.eta, lip, config.pushes)
+
+    end_time = config.duration if config.duration is not None else plan.duration
+    steps_planned = len(plan.steps) - 2
+    n_ticks = int(math.floor(end_time / params.dt + 1e-9))
+    candidate = plan
+    feet = {
+        f.side: SwingState.at_rest(f.position, f.theta) for f in (plan.steps[0], plan.steps[1])
+    }
+    swing_from_z = 0.0
+    solve_ms: list[float] = []
+    infeasible = 0
+    outcome, reason = "completed", ""
+    t = 0.0
+    ticks: list[TickRecord] = []
+    split = {"mpc": 0.0, "plant": 0.0, "recording": 0.0}
+    pushes = list(config.pushes)
+    # Per push: the CoM velocity change the LIP did not predict, summed over the
+    # ticks the push overlaps (exactly A·duration on the template plant).
+    push_dv = [np.zeros(3) for _ in pushes]
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n_ticks):
+            t = k * params.dt
+            com, vel = plant.measure_com()
+            state = LipState(com, vel, lip.zmp)
+            t0 = time.perf_counter()
+            problem = mpc.build(state, plan, t)
+            result = mpc.solve(problem)
+            split["mpc"] += time.perf_counter() - t0
+            solve_ms.append(result.solve_time * 1e3)
+            if not result.found:
+                infeasible += 1
+                outcome = "infeasible"
+                reason = (
+                    f"IS-MPC QP infeasible at t={t:.2f} s (axes {', '.join(result.status)}; "
+                    f"margins {np.array2string(result.feasibility.margins, precision=4)} m)"
+                )
+                break
+            lip = state.advanced(params.eta, result.zmp_velocity, params.dt)
+            # Feet references.
+            phase = plan.phase_at(t + params.dt)
+            lstep = phase.step
+            support = "double"
+            if not phase.in_double_support and lstep < len(plan.steps) - 1:
+                sup = plan.steps[lstep]
+                swing_f = plan.steps[lstep - 1]
+                target = plan.steps[lstep + 1]
+                support = sup.side
+                elapsed = phase.t_in_phase - params.dt
+                if elapsed < 1e-9:
+                    feet[swing_f.side] = SwingState.at_rest(swing_f.position, swing_f.theta)
+                    swing_from_z = swing_f.z
+                feet[swing_f.side] = swing_step(
+                    feet[swing_f.side],
+                    swing_from_z,
+                    target.position,
+                    target.theta,
+                    robot.swing_height,
+                    max(elapsed, 0.0),
+                    sup.t_ss,
+                    params.dt,
+                )
+                feet[sup.side] = SwingState.at_rest(sup.position, sup.theta)
+            else:
+                for f in (plan.steps[lstep - 1], plan.steps[lstep]):
+                    feet[f.side] = SwingState.at_rest(f.position, f.theta)
+            command = Command(result.zmp_velocity, lip, feet["left"], feet["right"], support)
+            t1 = time.perf_counter()
+            plant.step(command, params.dt)
+            split["plant"] += time.perf_counter() - t1
+            fell = plant.failure()
+            if fell:
+                outcome, reason = "fell", f"fell at t={t + params.dt:.2f} s: {fell}"
+                break
+            for i, p in enumerate(pushes):
+                if p.overlap(t, t + params.dt) > 0.0:
+                    push_dv[i] += plant.measure_com()[1] - lip.com_velocity
+            if recorder is not None or keep_ticks or on_tick is not None:
+                t2 = time.perf_counter()
+                com_n, vel_n = plant.measure_com()
+                cp = com_n + vel_n / params.eta
+                box_c = plan.box_centres(np.array([t + params.dt]))[0]
+                rec = TickRecord(
+                    t=t + params.dt,
+                    com=com_n,
+                    com_velocity=vel_n,
+                    zmp=lip.zmp.copy(),
+                    capture_point=cp,
+                    box_centre=box_c,
+                    box_size=np.asarray(params.box),
+                    box_yaw=problem.yaw,
+                    zmp_prediction=result.zmp_prediction[::10],
+                    soles=tuple(
+                        SoleFrame(s, feet[s].position.copy(), feet[s].yaw, support in ("double", s))
+                        for s in ("left", "right")
+                    ),
+                    mpc_solve_ms=result.solve_time * 1e3,
+                    margins=result.feasibility.margins.copy(),
+                    com_reference=lip.com.copy(),
+                    **plant.annotate(),
+                )
+                if keep_ticks:
+                    ticks.append(rec)
+                if on_tick is not None:
+                    on_tick(rec)
+                if recorder is not None:
+                    recorder.log_tick(rec)
+                    for p in pushes:
+                        if p.overlap(t, t + params.dt) > 0.0:
+                            recorder.log_push(
+                                t + params.dt, np.asarray(p.direction), p.magnitude, com_n, p.duration,
+                                force=plant.mass * p.magnitude,
+                            )
+                    if k % 10 == 0:
+                        executed = sum(1 for j in range(2, len(plan.steps)) if plan.start_times[j] <= t) + 2
+                        recorder.log_plan(t + params.dt, plan, executed, None)
+                        recorder.log_timing(t + params.dt, candidate, plan)
+                split["recording"] += time.perf_counter() - t2
+        else:
+            t = n_ticks * params.dt
+        if outcome == "completed" and k == n_ticks - 1:
+            t = n_ticks * params.dt
+    except FapaError as exc:
+        outcome, reason = "error", f"{type(exc).__name__}: {exc}"
+        log.exception("run failed")
+    except Exception as exc:  # an internal failure is a recorded outcome, not a traceback
+        outcome, reason = "error", f"internal error: {type(exc).__name__}: {exc}"
+        log.exception("run failed")
+    wall = time.perf_counter() - wall0
+    starts = plan.start_times
+    steps_taken = int(sum(1 for j in range(2, len(plan.steps)) if starts[j] <= t + 1e-9))
+    n_done = max(len(solve_ms), 1)
+    summary: dict[str, Any] = {
+        "outcome": outcome,
+        "reason": reason,
+        "t_end": round(t, 6),
+        "scene": scene.name,
+        "plant": config.plant,
+        "robot": robot.name,
+        "adapt": config.adapt,
+        "steps_planned": steps_planned,
+        "steps_taken": steps_taken,
+        "mpc": {
+            "backend": config.mpc_backend,
+            "solves": len(solve_ms),
+            "infeasible": infeasible,
+            "fallbacks": mpc.fallbacks,
+            "solve_ms": {k2: round(v, 4) for k2, v in _stats(solve_ms).items()},
+        },
+        "real_time_factor": round(t / wall, 2) if wall > 0 else None,
+        "wall_time_s": round(wall, 3),
+        "tick_ms": {k2: round(v * 1e3 / n_done, 4) for k2, v in split.items()},
+        "pushes": [
+            _push_report(p, plant.mass, push_dv[i], applied=p.t_end <= t + 1e-9)
+            for i, p in enumerate(pushes)
+        ],
+    }
+    if recorder is not None:
+        recorder.close(ok=True)
+        summary["rrd"] = str(config.rrd)
+    if config.summary is not None:
+        write_summary(Path(config.summary), summary)
+    return RunResult(summary=summary, ticks=ticks, plan=plan, candidate=candidate, world=world)
+
+
+def _push_report(push: Push, mass: float, dv: np.ndarray, applied: bool) -> dict[str, Any]:
+    """A push as applied: force [N], impulse [N·s] and the measured velocity change [m/s]."""
+    force = mass * push.magnitude
+    return {
+        "spec": push.spec(),
+        "t": push.t,
+        "magnitude": push.magnitude,
+        "direction": list(push.direction),
+        "duration": push.duration,
+        "applied": applied,
+        "force_N": round(force, 4),
+        "impulse_Ns": round(force * push.duration, 5),
+        "dv_expected_mps": round(push.magnitude * push.duration, 5),
+        "dv_measured_mps": [round(float(c), 5) for c in dv],
+        "dv_measured_along_mps": round(float(dv @ np.asarray(push.direction)), 5),
+    }

@@ -1,0 +1,59 @@
+"""The template plant: the 3D LIP itself, integrated exactly (the paper's setting).
+
+It is the model IS-MPC predicts with, so nominal walking is exact. Pushes are
+CoM accelerations held for their duration, applied inside the integration
+(the interval is split at the push's start and end).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fapa.model import lip_flow
+from fapa.mpc import LipState
+from fapa.sim.push import Push
+
+
+@dataclass
+class TemplatePlant:
+    """3D LIP plant with pushes.
+
+    Attributes:
+        eta: natural frequency η [1/s].
+        state: current state (world frame).
+        pushes: the pushes of the run.
+        mass: mass used to report push forces [kg] (1 for the template).
+    """
+
+    eta: float
+    state: LipState
+    pushes: Sequence[Push] = ()
+    mass: float = 1.0
+    t: float = 0.0
+
+    def measure(self) -> LipState:
+        """The plant's state (exact for the template)."""
+        return self.state
+
+    def step(self, zmp_velocity: np.ndarray, dt: float) -> None:
+        """Advance by dt [s] with a constant ZMP velocity [m/s] and the active pushes."""
+        t0, t1 = self.t, self.t + dt
+        cuts = {t0, t1}
+        for p in self.pushes:
+            for c in (p.t, p.t_end):
+                if t0 < c < t1:
+                    cuts.add(c)
+        edges = sorted(cuts)
+        m = self.state.as_matrix()
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            mid = 0.5 * (a + b)
+            acc = np.zeros(3)
+            for p in self.pushes:
+                if p.t <= mid < p.t_end:
+                    acc += p.acceleration
+            m = lip_flow(self.eta, m, zmp_velocity, b - a, acc)
+        self.state = LipState.from_matrix(m)
+        self.t = t1

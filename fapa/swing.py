@@ -1,0 +1,125 @@
+"""Swing-foot trajectories.
+
+The swing foot travels from the footstep it lifts off to its target footstep
+during a single support. Horizontally (x, y and yaw) it follows a quintic that
+is re-planned every tick from the current reference (position, velocity,
+acceleration) to the target with zero end velocity and acceleration, so a
+target moved by FAPA during the swing bends the path without a jump. The
+height follows a smooth bump whose apex is ``swing_height`` above the higher
+end point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SwingState:
+    """Swing-foot reference: pose and its derivatives.
+
+    Attributes:
+        position: (3,) sole centre [m].
+        velocity: (3,) [m/s].
+        acceleration: (3,) [m/s²].
+        yaw: [rad].
+        yaw_rate: [rad/s].
+        yaw_acceleration: [rad/s²].
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    yaw: float
+    yaw_rate: float = 0.0
+    yaw_acceleration: float = 0.0
+
+    @classmethod
+    def at_rest(cls, position: np.ndarray, yaw: float) -> SwingState:
+        """A foot standing still."""
+        return cls(np.array(position, dtype=float), np.zeros(3), np.zeros(3), float(yaw))
+
+
+def _quintic_step(p: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarray, remaining: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Advance by dt along the quintic from (p, v, a) to (target, 0, 0) in ``remaining`` s."""
+    if remaining <= dt + 1e-12:
+        return target.copy(), np.zeros_like(p), np.zeros_like(p)
+    T = remaining
+    # x(τ) = c0 + c1 τ + c2 τ² + c3 τ³ + c4 τ⁴ + c5 τ⁵ with x(T) = target, ẋ(T) = ẍ(T) = 0
+    # (closed form of the 3×3 end-condition system).
+    c0, c1, c2 = p, v, 0.5 * a
+    d = target - p - v * T - 0.5 * a * T**2
+    dv = -v - a * T
+    da = -a
+    c3 = (10.0 * d - 4.0 * dv * T + 0.5 * da * T**2) / T**3
+    c4 = (-15.0 * d + 7.0 * dv * T - da * T**2) / T**4
+    c5 = (6.0 * d - 3.0 * dv * T + 0.5 * da * T**2) / T**5
+    s = dt
+    pos = c0 + c1 * s + c2 * s**2 + c3 * s**3 + c4 * s**4 + c5 * s**5
+    vel = c1 + 2 * c2 * s + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4
+    acc = 2 * c2 + 6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3
+    return pos, vel, acc
+
+
+def vertical_profile(z0: float, z1: float, height: float, s: float, duration: float) -> tuple[float, float, float]:
+    """Height, vertical velocity and acceleration at phase s ∈ [0, 1] of a swing.
+
+    z(s) = z0 + (z1 − z0) q(s) + H b(s) with the quintic blend q and the bump
+    b(s) = 16 s² (1 − s)²; H puts the apex ``height`` above max(z0, z1).
+    """
+    s = min(max(s, 0.0), 1.0)
+    big_h = height + 0.5 * abs(z1 - z0)
+    q = 10 * s**3 - 15 * s**4 + 6 * s**5
+    dq = 30 * s**2 - 60 * s**3 + 30 * s**4
+    ddq = 60 * s - 180 * s**2 + 120 * s**3
+    b = 16 * s**2 * (1 - s) ** 2
+    db = 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
+    ddb = 32 * (1 - s) ** 2 - 128 * s * (1 - s) + 32 * s**2
+    t = max(duration, 1e-9)
+    z = z0 + (z1 - z0) * q + big_h * b
+    vz = ((z1 - z0) * dq + big_h * db) / t
+    az = ((z1 - z0) * ddq + big_h * ddb) / t**2
+    return z, vz, az
+
+
+def swing_step(
+    current: SwingState,
+    lift_off_z: float,
+    target: np.ndarray,
+    target_yaw: float,
+    height: float,
+    elapsed: float,
+    duration: float,
+    dt: float,
+) -> SwingState:
+    """The swing reference one tick ``dt`` later.
+
+    Args:
+        current: reference at the current tick.
+        lift_off_z: height of the footstep the swing started from [m].
+        target: (3,) landing footstep centre [m].
+        target_yaw: landing yaw [rad].
+        height: apex height above the higher end point [m].
+        elapsed: time since the swing started, at the current tick [s].
+        duration: single support duration T_ss [s].
+        dt: tick [s].
+    """
+    remaining = duration - elapsed
+    pxy, vxy, axy = _quintic_step(
+        current.position[:2], current.velocity[:2], current.acceleration[:2], np.asarray(target[:2], dtype=float), remaining, dt
+    )
+    yaw, wz, az = _quintic_step(
+        np.array([current.yaw]), np.array([current.yaw_rate]), np.array([current.yaw_acceleration]), np.array([target_yaw]), remaining, dt
+    )
+    s = (elapsed + dt) / max(duration, 1e-9)
+    z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)
+    return SwingState(
+        position=np.array([pxy[0], pxy[1], z]),
+        velocity=np.array([vxy[0], vxy[1], vz]),
+        acceleration=np.array([axy[0], axy[1], accz]),
+        yaw=float(yaw[0]),
+        yaw_rate=float(wz[0]),
+        yaw_acceleration=float(az[0]),
+    )

@@ -1,0 +1,18 @@
+"""Shared fixtures: the template robot and the shipped scenes, built once."""
+
+from __future__ import annotations
+
+import pytest
+
+from fapa.robot import RobotParams, load_robot
+from fapa.scene import load_scene
+
+
+@pytest.fixture(scope="session")
+def template() -> RobotParams:
+    return load_robot("template")
+
+
+@pytest.fixture(scope="session")
+def scenes(template: RobotParams):  # type: ignore[no-untyped-def]
+    return {n: load_scene(n).build(template) for n in ("empty", "two-patches", "stairs")}

@@ -1,0 +1,162 @@
+import numpy as np
+import proxsuite
+import pytest
+
+from fapa.mpc import IsMpc, LipState, MpcParams, build_problem, hessian, stability_row
+from fapa.plan import rotation, walk_plan
+from fapa.world import Block, build_world
+
+
+@pytest.fixture(scope="module")
+def params(template):
+    return MpcParams.for_robot(template)
+
+
+def _random_plan(rng, template):
+    world = build_world([Block(2.0, 0.0, 8.0, 4.0, 0.0)], template.foot_radius)
+    return walk_plan(
+        [[0.0, 0.0], [rng.uniform(1.0, 2.0), rng.uniform(-0.3, 0.3)]],
+        step_length=rng.uniform(0.1, 0.25),
+        step_width=0.2,
+        t_ds=rng.uniform(0.3, 0.5),
+        t_ss=rng.uniform(0.5, 0.7),
+        heights=world,
+    )
+
+
+_NOMINAL: dict[int, list] = {}
+
+
+def _nominal(plan, params, key):
+    """States of a nominal IS-MPC walk along the plan, every tick."""
+    if key not in _NOMINAL:
+        mpc = IsMpc(params)
+        a0 = plan.anchor(0)
+        st = LipState(a0 + [0, 0, params.rest_height], np.zeros(3), a0.copy())
+        out = []
+        for k in range(int(plan.duration / params.dt)):
+            res = mpc.solve(mpc.build(st, plan, k * params.dt))
+            assert res.found
+            out.append((k * params.dt, st))
+            st = st.advanced(params.eta, res.zmp_velocity, params.dt)
+        _NOMINAL[key] = out
+    return _NOMINAL[key]
+
+
+_PLANS: dict[int, object] = {}
+
+
+def _random_case(rng, template, params, kick=0.12, offset=0.0):
+    """A random plan and time, with a nominal state perturbed by a push (velocity kick)."""
+    key = int(rng.integers(0, 6))
+    if key not in _PLANS:
+        _PLANS[key] = _random_plan(np.random.default_rng(100 + key), template)
+    plan = _PLANS[key]
+    traj = _nominal(plan, params, key)
+    t, st = traj[int(rng.integers(0, len(traj)))]
+    com = st.com + rng.normal(0, offset, 3) * [1, 1, 0.3]
+    vel = st.com_velocity + rng.normal(0, kick, 3) * [1, 1, 0.2]
+    return plan, t, LipState(com, vel, st.zmp.copy())
+
+
+def _proxsuite_feasible(problem, params):
+    """Whether proxsuite solves each axis QP (fresh solver, tight tolerance)."""
+    row = stability_row(params)
+    h = hessian(params)
+    out = []
+    for i in range(3):
+        qp = proxsuite.proxqp.dense.QP(params.C, 1, 0, True)
+        qp.settings.eps_abs = 1e-9
+        qp.settings.eps_rel = 0.0
+        qp.settings.max_iter = 300
+        a = row.w[None, :] / np.linalg.norm(row.w)
+        b = np.array([problem.rhs[i] / np.linalg.norm(row.w)])
+        qp.init(h, problem.gradient[:, i], a, b, None, None, None, problem.lower[:, i], problem.upper[:, i])
+        qp.solve()
+        st = qp.results.info.status
+        out.append(st == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED)
+    return np.array(out)
+
+
+def test_the_stability_row_is_positive_so_the_feasibility_region_is_an_interval(params):
+    row = stability_row(params)
+    assert np.all(row.w > 0)
+    # Σ w = s_0 / δ: the telescoping sum of DESIGN.md §2.
+    assert np.isclose(row.w.sum(), row.s[0] / params.dt)
+
+
+def test_proposition_1_is_exact_eq_9_holds_iff_proxsuite_finds_the_qp_feasible(template, params):
+    rng = np.random.default_rng(7)
+    agree = feasible = infeasible = 0
+    for _ in range(80):  # 80 cases × 3 axes = 240 axis QPs
+        plan, t, state = _random_case(rng, template, params, kick=0.1, offset=0.01)
+        problem = build_problem(state, plan, t, params)
+        margins = problem.feasibility.margins
+        solved = _proxsuite_feasible(problem, params)
+        for i in range(3):
+            if abs(margins[i]) < 1e-6:
+                continue  # numerically on the boundary
+            assert (margins[i] >= 0) == solved[i], (margins[i], solved[i])
+            agree += 1
+            feasible += int(solved[i])
+            infeasible += int(not solved[i])
+    assert agree >= 200
+    assert feasible >= 40 and infeasible >= 20  # both sides of the boundary were exercised
+
+
+def test_the_structured_backend_and_proxsuite_give_the_same_solutions(template, params):
+    rng = np.random.default_rng(3)
+    structured = IsMpc(params, backend="structured")
+    prox = IsMpc(params, backend="proxsuite")
+    prox_tight = IsMpc(MpcParams.for_robot(template, eps_abs=1e-9, max_iter=300), backend="proxsuite")
+    compared = 0
+    for _ in range(40):
+        plan, t, state = _random_case(rng, template, params, kick=0.02)
+        problem = structured.build(state, plan, t)
+        if problem.feasibility.margin < 1e-3:
+            continue  # the comparison is about solutions; feasibility has its own test
+        a = structured.solve(problem)
+        b = prox_tight.solve(problem)
+        assert a.found and b.found, (a.status, b.status)
+        if a.found:
+            # proxsuite is iterative (eps_abs 1e-9 on the scaled problem): 10 µm on the
+            # predicted ZMP, which is flattest at the end of the horizon.
+            np.testing.assert_allclose(a.zmp_prediction, b.zmp_prediction, atol=1e-5)
+            np.testing.assert_allclose(a.zmp_velocity, b.zmp_velocity, atol=1e-4)
+            compared += 1
+        structured.reset()
+    assert compared >= 10
+    assert prox.solve(problem).found
+
+
+def test_a_solution_respects_the_box_and_the_stability_constraint(template, params):
+    rng = np.random.default_rng(11)
+    mpc = IsMpc(params)
+    row = stability_row(params)
+    checked = 0
+    for _ in range(30):
+        plan, t, state = _random_case(rng, template, params, kick=0.03)
+        problem = mpc.build(state, plan, t)
+        res = mpc.solve(problem)
+        if not res.found:
+            continue
+        # Back to the frame to check the constraints.
+        x = res.zmp_prediction - problem.origin
+        x[:, :2] = x[:, :2] @ rotation(problem.yaw)
+        assert np.all(x >= problem.lower - 1e-7) and np.all(x <= problem.upper + 1e-7)
+        lhs = row.w @ (x - problem.x0[:, 2])
+        np.testing.assert_allclose(lhs, problem.feasibility.value, atol=1e-8)
+        checked += 1
+    assert checked >= 10
+
+
+def test_an_infeasible_problem_is_reported_not_used(template, params):
+    world = build_world([Block(2.0, 0.0, 8.0, 4.0, 0.0)], template.foot_radius)
+    plan = walk_plan([[0, 0], [2, 0]], 0.25, 0.2, 0.4, 0.6, heights=world)
+    box = plan.anchor(0)
+    state = LipState(box + [0, 0, params.rest_height], np.array([1.5, 0.0, 0.0]), box.copy())
+    for backend in ("structured", "proxsuite"):
+        res = IsMpc(params, backend=backend).solve(build_problem(state, plan, 0.0, params))
+        assert not res.found
+        assert "SOLVED" != res.status[0]
+        assert np.all(res.zmp_velocity == 0)
