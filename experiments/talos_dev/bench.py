@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from walkref import ScriptedWalk, Step  # noqa: E402
+from fapa.kinematics import SoleReference, WholeBodyReference
+from fapa.robot import load_robot
+from fapa.sim import mjcf
+from fapa.sim.fullbody import FullBodyPlant
 
-from fapa.kinematics import SoleReference, WholeBodyReference  # noqa: E402
-from fapa.robot import load_robot  # noqa: E402
-from fapa.sim import mjcf  # noqa: E402
-from fapa.sim.fullbody import FullBodyPlant  # noqa: E402
+from walkref import ScriptedWalk, Step
 
 
 def main() -> None:
@@ -35,7 +35,9 @@ def main() -> None:
     t = time.perf_counter()
     plant = FullBodyPlant(robot, SoleReference(left0), SoleReference(right0))
     setup = time.perf_counter() - t
-    print(f"model build {build * 1e3:.0f} ms, plant setup (build + initial IK) {setup * 1e3:.0f} ms")
+    print(
+        f"model build {build * 1e3:.0f} ms, plant setup (build + initial IK) {setup * 1e3:.0f} ms"
+    )
     c0, _ = plant.measured_com()
     ref = WholeBodyReference(c0, np.zeros(3), SoleReference(left0), SoleReference(right0))
     for _ in range(200):

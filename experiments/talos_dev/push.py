@@ -36,11 +36,30 @@ for k in range(int(2.5 / 0.01)):
     if plant.fall_reason():
         print("FALL", plant.time, plant.fall_reason())
         break
-(push, delivered), = plant.delivered_impulse()
+((push, delivered),) = plant.delivered_impulse()
 m = plant.mass
 dv = v_after - v_before
 print("delivered impulse", delivered, "nominal", push.impulse)
-print("dv", dv.round(4), "impulse/m", (delivered / m).round(4), "ratio", (dv[0] * m / delivered[0]).round(3))
+print(
+    "dv",
+    dv.round(4),
+    "impulse/m",
+    (delivered / m).round(4),
+    "ratio",
+    (dv[0] * m / delivered[0]).round(3),
+)
 g = np.array([0, 0, -9.81]) * m * duration
-print("momentum balance: m dv", (m * dv).round(2), "= push + grf + gravity", (delivered + grf + g).round(2))
-print("max |v_com|", round(vmax, 3), "final com", plant.measured_com()[0].round(3), "fall", plant.fall_reason())
+print(
+    "momentum balance: m dv",
+    (m * dv).round(2),
+    "= push + grf + gravity",
+    (delivered + grf + g).round(2),
+)
+print(
+    "max |v_com|",
+    round(vmax, 3),
+    "final com",
+    plant.measured_com()[0].round(3),
+    "fall",
+    plant.fall_reason(),
+)

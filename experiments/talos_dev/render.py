@@ -16,8 +16,15 @@ def make_renderer(model: mujoco.MjModel, width: int = 640, height: int = 480) ->
     return mujoco.Renderer(model, height, width)
 
 
-def frame(renderer: mujoco.Renderer, data: mujoco.MjData, lookat=None, azimuth=135.0,
-          elevation=-15.0, distance=2.8, show_collision: bool = False) -> np.ndarray:
+def frame(
+    renderer: mujoco.Renderer,
+    data: mujoco.MjData,
+    lookat=None,
+    azimuth=135.0,
+    elevation=-15.0,
+    distance=2.8,
+    show_collision: bool = False,
+) -> np.ndarray:
     cam = mujoco.MjvCamera()
     cam.lookat[:] = data.subtree_com[1] if lookat is None else lookat
     cam.azimuth, cam.elevation, cam.distance = azimuth, elevation, distance

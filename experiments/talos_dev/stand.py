@@ -28,7 +28,11 @@ for k in range(int(T / 0.01)):
     if k % 25 == 0:
         c, v = plant.measured_com()
         lf, rf = plant.contact_forces()
-        print(f"t {plant.time:.2f} base z {zs[-1]:.4f} com {c.round(4)} v {v.round(3)} Fz {lf.force[2]:.0f} {rf.force[2]:.0f} err {sol.com_error.round(4)} fall {plant.fall_reason()}")
+        print(
+            f"t {plant.time:.2f} base z {zs[-1]:.4f} com {c.round(4)} v {v.round(3)} Fz {lf.force[2]:.0f} {rf.force[2]:.0f} err {sol.com_error.round(4)} fall {plant.fall_reason()}"
+        )
 print("base z drift", max(zs) - min(zs), "warnings", plant.mujoco_warnings)
 tm = plant.timing()
-print(f"per tick: ik {tm.ik / tm.ticks * 1e3:.3f} ms physics {tm.physics / tm.ticks * 1e3:.3f} ms meas {tm.measurement / tm.ticks * 1e3:.3f} ms RTF {tm.real_time_factor:.2f}")
+print(
+    f"per tick: ik {tm.ik / tm.ticks * 1e3:.3f} ms physics {tm.physics / tm.ticks * 1e3:.3f} ms meas {tm.measurement / tm.ticks * 1e3:.3f} ms RTF {tm.real_time_factor:.2f}"
+)
