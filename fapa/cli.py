@@ -50,8 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plant", default=None, help="template (3D LIP) or a full-body robot (talos)")
     r.add_argument("--robot", default=None, help="gait parameters to use (default: the plant's)")
     r.add_argument("--adapt", default=None, help="none | f-fapa | v-fapa")
-    r.add_argument("--fapa-solver", default="default", help="FAPA solver (default, ipopt, bonmin, ...)")
-    r.add_argument("--mpc-solver", default="structured", help="IS-MPC QP backend: structured | proxsuite")
+    r.add_argument(
+        "--fapa-solver", default="default", help="FAPA solver (default, ipopt, bonmin, ...)"
+    )
+    r.add_argument(
+        "--mpc-solver", default="structured", help="IS-MPC QP backend: structured | proxsuite"
+    )
     r.add_argument(
         "--push",
         action="append",
@@ -60,7 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPEC",
         help=f"a push, repeatable: {PUSH_FORMAT}",
     )
-    r.add_argument("--no-push", action="store_true", help="no pushes (also none of the default run's)")
+    r.add_argument(
+        "--no-push", action="store_true", help="no pushes (also none of the default run's)"
+    )
     r.add_argument("--duration", type=float, default=None, help="stop after S seconds of sim time")
     r.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
     r.add_argument("--no-rrd", action="store_true", help="do not write a recording")

@@ -458,7 +458,9 @@ class IsMpc:
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
-            raise InputError(f"unknown IS-MPC backend {self.backend!r}; available: {', '.join(BACKENDS)}")
+            raise InputError(
+                f"unknown IS-MPC backend {self.backend!r}; available: {', '.join(BACKENDS)}"
+            )
         self.row = stability_row(self.params)
         self._H = hessian(self.params)
         self._a_scale = 1.0 / float(np.linalg.norm(self.row.w))
@@ -492,14 +494,21 @@ class IsMpc:
         b = np.array([problem.rhs[i] * self._a_scale])
         lo, hi = problem.lower[:, i], problem.upper[:, i]
         qp = ax.qp
-        if not ax.initialized:
+        warm = ax.initialized
+        if warm:
+            qp.update(g=g, b=b, l_box=lo, u_box=hi, update_preconditioner=False)
+        else:
             qp.init(self._H, g, self._a, b, None, None, None, lo, hi)
             ax.initialized = True
-        else:
-            qp.update(g=g, b=b, l_box=lo, u_box=hi, update_preconditioner=False)
         qp.solve()
-        st = qp.results.info.status
         iters = int(qp.results.info.iter)
+        if warm and qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            # A warm start far from the new problem can mislead proxsuite's
+            # infeasibility detection: confirm from a cold start.
+            qp.init(self._H, g, self._a, b, None, None, None, lo, hi)
+            qp.solve()
+            iters += int(qp.results.info.iter)
+        st = qp.results.info.status
         if st != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
             ax.initialized = False  # the next solve starts afresh
             return st.name, iters, None
@@ -530,7 +539,11 @@ class IsMpc:
                     warm = np.zeros_like(self._active)
                     warm[:-1] = self._active[1:]  # the horizon moved one sample forward
                 sol = self._structured.solve(
-                    problem.gradient, problem.rhs * self._a_scale, problem.lower, problem.upper, warm
+                    problem.gradient,
+                    problem.rhs * self._a_scale,
+                    problem.lower,
+                    problem.upper,
+                    warm,
                 )
                 if sol.found:
                     self._active = sol.active

@@ -217,7 +217,8 @@ class Plan:
         """
         if l < 1 or l + len(adapted) > len(self.steps):
             raise PlanError(
-                f"override of {len(adapted)} footsteps at {l} does not fit a plan of {len(self.steps)}"
+                f"override of {len(adapted)} footsteps at {l} does not fit "
+                f"a plan of {len(self.steps)}"
             )
         for k, f in enumerate(adapted):
             if f.side != self.steps[l + k].side:

@@ -176,7 +176,9 @@ def check_config(config: RunConfig) -> None:
     if config.plant not in plants:
         raise InputError(f"unknown plant {config.plant!r}; available: {', '.join(plants)}")
     if config.adapt not in ADAPT_MODES:
-        raise InputError(f"unknown adaptation {config.adapt!r}; available: {', '.join(ADAPT_MODES)}")
+        raise InputError(
+            f"unknown adaptation {config.adapt!r}; available: {', '.join(ADAPT_MODES)}"
+        )
     if config.duration is not None and not (config.duration > 0 and math.isfinite(config.duration)):
         raise InputError(f"duration must be a positive number of seconds, got {config.duration}")
 
@@ -234,18 +236,14 @@ def run(
         recorder.log_candidate_plan(plan)
 
     a0 = plan.anchor(0)
-    lip = LipState(
-        np.array([a0[0], a0[1], a0[2] + params.rest_height]), np.zeros(3), a0.copy()
-    )
+    lip = LipState(np.array([a0[0], a0[1], a0[2] + params.rest_height]), np.zeros(3), a0.copy())
     plant: Plant = _TemplateAdapter(params.eta, lip, config.pushes)
 
     end_time = config.duration if config.duration is not None else plan.duration
     steps_planned = len(plan.steps) - 2
-    n_ticks = int(math.floor(end_time / params.dt + 1e-9))
+    n_ticks = math.floor(end_time / params.dt + 1e-9)
     candidate = plan
-    feet = {
-        f.side: SwingState.at_rest(f.position, f.theta) for f in (plan.steps[0], plan.steps[1])
-    }
+    feet = {f.side: SwingState.at_rest(f.position, f.theta) for f in (plan.steps[0], plan.steps[1])}
     swing_from_z = 0.0
     solve_ms: list[float] = []
     infeasible = 0
@@ -349,11 +347,18 @@ def run(
                     for p in pushes:
                         if p.overlap(t, t + params.dt) > 0.0:
                             recorder.log_push(
-                                t + params.dt, np.asarray(p.direction), p.magnitude, com_n, p.duration,
+                                t + params.dt,
+                                np.asarray(p.direction),
+                                p.magnitude,
+                                com_n,
+                                p.duration,
                                 force=plant.mass * p.magnitude,
                             )
                     if k % 10 == 0:
-                        executed = sum(1 for j in range(2, len(plan.steps)) if plan.start_times[j] <= t) + 2
+                        executed = (
+                            sum(1 for j in range(2, len(plan.steps)) if plan.start_times[j] <= t)
+                            + 2
+                        )
                         recorder.log_plan(t + params.dt, plan, executed, None)
                         recorder.log_timing(t + params.dt, candidate, plan)
                 split["recording"] += time.perf_counter() - t2

@@ -198,7 +198,9 @@ def load_scene(name_or_path: str | Path) -> Scene:
         path = scenes_dir() / f"{text}.toml"
         if not path.is_file():
             names = ", ".join(n for n, _ in available_scenes())
-            raise SceneError(f"unknown scene {text!r}; available: {names} (or give a path to a .toml file)")
+            raise SceneError(
+                f"unknown scene {text!r}; available: {names} (or give a path to a .toml file)"
+            )
     if not path.is_file():
         raise SceneError(f"scene file {text!r} does not exist")
     try:

@@ -42,7 +42,9 @@ class SwingState:
         return cls(np.array(position, dtype=float), np.zeros(3), np.zeros(3), float(yaw))
 
 
-def _quintic_step(p: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarray, remaining: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _quintic_step(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarray, remaining: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Advance by dt along the quintic from (p, v, a) to (target, 0, 0) in ``remaining`` s."""
     if remaining <= dt + 1e-12:
         return target.copy(), np.zeros_like(p), np.zeros_like(p)
@@ -63,7 +65,9 @@ def _quintic_step(p: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarra
     return pos, vel, acc
 
 
-def vertical_profile(z0: float, z1: float, height: float, s: float, duration: float) -> tuple[float, float, float]:
+def vertical_profile(
+    z0: float, z1: float, height: float, s: float, duration: float
+) -> tuple[float, float, float]:
     """Height, vertical velocity and acceleration at phase s ∈ [0, 1] of a swing.
 
     z(s) = z0 + (z1 − z0) q(s) + H b(s) with the quintic blend q and the bump
@@ -108,10 +112,20 @@ def swing_step(
     """
     remaining = duration - elapsed
     pxy, vxy, axy = _quintic_step(
-        current.position[:2], current.velocity[:2], current.acceleration[:2], np.asarray(target[:2], dtype=float), remaining, dt
+        current.position[:2],
+        current.velocity[:2],
+        current.acceleration[:2],
+        np.asarray(target[:2], dtype=float),
+        remaining,
+        dt,
     )
     yaw, wz, az = _quintic_step(
-        np.array([current.yaw]), np.array([current.yaw_rate]), np.array([current.yaw_acceleration]), np.array([target_yaw]), remaining, dt
+        np.array([current.yaw]),
+        np.array([current.yaw_rate]),
+        np.array([current.yaw_acceleration]),
+        np.array([target_yaw]),
+        remaining,
+        dt,
     )
     s = (elapsed + dt) / max(duration, 1e-9)
     z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)

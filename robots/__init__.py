@@ -1,1 +1,1 @@
-"""Robot descriptions shipped with fapa: one folder per robot (parameters and model build inputs)."""
+"""Robot descriptions shipped with fapa: one folder per robot (parameters, model inputs)."""

@@ -71,7 +71,17 @@ def _proxsuite_feasible(problem, params):
         qp.settings.max_iter = 300
         a = row.w[None, :] / np.linalg.norm(row.w)
         b = np.array([problem.rhs[i] / np.linalg.norm(row.w)])
-        qp.init(h, problem.gradient[:, i], a, b, None, None, None, problem.lower[:, i], problem.upper[:, i])
+        qp.init(
+            h,
+            problem.gradient[:, i],
+            a,
+            b,
+            None,
+            None,
+            None,
+            problem.lower[:, i],
+            problem.upper[:, i],
+        )
         qp.solve()
         st = qp.results.info.status
         out.append(st == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED)
@@ -108,7 +118,9 @@ def test_the_structured_backend_and_proxsuite_give_the_same_solutions(template, 
     rng = np.random.default_rng(3)
     structured = IsMpc(params, backend="structured")
     prox = IsMpc(params, backend="proxsuite")
-    prox_tight = IsMpc(MpcParams.for_robot(template, eps_abs=1e-9, max_iter=300), backend="proxsuite")
+    prox_tight = IsMpc(
+        MpcParams.for_robot(template, eps_abs=1e-9, max_iter=300), backend="proxsuite"
+    )
     compared = 0
     for _ in range(40):
         plan, t, state = _random_case(rng, template, params, kick=0.02)

@@ -14,7 +14,9 @@ import numpy as np
 
 from fapa.errors import InputError
 
-PUSH_FORMAT = "T:A:DX,DY,DZ[:DUR]  (start [s], magnitude [m/s²], direction, duration [s], default 0.01)"
+PUSH_FORMAT = (
+    "T:A:DX,DY,DZ[:DUR]  (start [s], magnitude [m/s²], direction, duration [s], default 0.01)"
+)
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,9 @@ def make_push(t: float, magnitude: float, direction: object, duration: float = 0
         raise InputError(f"push direction must be three numbers, got {direction!r}") from exc
     vals = [t, magnitude, duration, *d]
     if not all(math.isfinite(v) for v in vals):
-        raise InputError(f"push values must be finite, got t={t}, A={magnitude}, dir={d}, dur={duration}")
+        raise InputError(
+            f"push values must be finite, got t={t}, A={magnitude}, dir={d}, dur={duration}"
+        )
     if t < 0.0:
         raise InputError(f"push start time must be >= 0, got {t}")
     if magnitude < 0.0:
@@ -77,7 +81,9 @@ def make_push(t: float, magnitude: float, direction: object, duration: float = 0
     if n == 0.0:
         raise InputError("push direction must not be zero")
     u = d / n
-    return Push(float(t), float(magnitude), (float(u[0]), float(u[1]), float(u[2])), float(duration))
+    return Push(
+        float(t), float(magnitude), (float(u[0]), float(u[1]), float(u[2])), float(duration)
+    )
 
 
 def parse_push(spec: str) -> Push:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -48,7 +49,7 @@ class TemplatePlant:
                     cuts.add(c)
         edges = sorted(cuts)
         m = self.state.as_matrix()
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
+        for a, b in pairwise(edges):
             mid = 0.5 * (a + b)
             acc = np.zeros(3)
             for p in self.pushes:

@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from fapa.errors import InputError
+from fapa.run import RunConfig, run
+from fapa.sim.push import parse_push
+
+PAPER_PUSH = "4.5:15.6:-2,-1,0"
+
+
+@pytest.mark.parametrize("scene", ["empty", "two-patches", "stairs"])
+def test_every_paper_scene_walks_to_the_end_without_adaptation(scene):
+    res = run(RunConfig(scene=scene), keep_ticks=True)
+    s = res.summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["steps_taken"] == s["steps_planned"]
+    assert s["mpc"]["infeasible"] == 0
+    # The ZMP stays in the moving box (box axes are the support foot's).
+    for tick in res.ticks:
+        c, sn = np.cos(tick.box_yaw), np.sin(tick.box_yaw)
+        d = tick.zmp - tick.box_centre
+        local = np.array([c * d[0] + sn * d[1], -sn * d[0] + c * d[1], d[2]])
+        assert np.all(np.abs(local) <= 0.5 * tick.box_size + 1e-6)
+    # The CoM ends at rest between the last two feet.
+    last = res.ticks[-1]
+    mid = 0.5 * (res.plan.steps[-1].position + res.plan.steps[-2].position)
+    np.testing.assert_allclose(last.com[:2], mid[:2], atol=0.01)
+    assert np.linalg.norm(last.com_velocity) < 0.05
+
+
+def test_the_feet_land_where_planned_on_the_template(scenes):
+    res = run(RunConfig(scene="stairs"), keep_ticks=True)
+    plan = res.plan
+    starts = plan.start_times
+    for j in range(2, len(plan.steps)):
+        # At the start of footstep j's double support its sole is on the footstep.
+        k = min(round(starts[j] / 0.01), len(res.ticks) - 1)
+        sole = next(s for s in res.ticks[k].soles if s.side == plan.steps[j].side)
+        np.testing.assert_allclose(sole.position, plan.steps[j].position, atol=1e-6)
+
+
+def test_the_papers_push_makes_plain_is_mpc_infeasible_on_empty():
+    s = run(RunConfig(scene="empty", pushes=(parse_push(PAPER_PUSH),))).summary
+    assert s["outcome"] == "infeasible"
+    assert 4.5 <= s["t_end"] <= 4.6
+    assert s["mpc"]["infeasible"] == 1
+    assert "infeasible" in s["reason"]
+
+
+def test_a_small_push_is_recovered_and_reported_as_applied():
+    s = run(RunConfig(scene="empty", pushes=(parse_push("4.5:2:-2,-1,0"),))).summary
+    assert s["outcome"] == "completed"
+    (p,) = s["pushes"]
+    assert p["applied"]
+    assert p["dv_expected_mps"] == pytest.approx(0.02)
+    assert p["dv_measured_along_mps"] == pytest.approx(0.02, rel=0.02)
+
+
+def test_duration_stops_the_run_early():
+    s = run(RunConfig(scene="empty", duration=2.0)).summary
+    assert s["outcome"] == "completed" and s["t_end"] == pytest.approx(2.0)
+    assert s["steps_taken"] < s["steps_planned"]
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        (RunConfig(plant="atlas"), "unknown plant 'atlas'; available: template"),
+        (RunConfig(robot="atlas"), "unknown robot 'atlas'; available:"),
+        (RunConfig(adapt="magic"), "unknown adaptation 'magic'"),
+        (RunConfig(duration=-1.0), "duration"),
+        (RunConfig(mpc_backend="osqp"), "unknown IS-MPC backend 'osqp'"),
+    ],
+)
+def test_bad_configurations_are_refused_before_running(config, message):
+    with pytest.raises(InputError, match=message):
+        run(config)
