@@ -19,17 +19,19 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from fapa.errors import FapaError, InputError
+from fapa.estimator import ComEstimator
 from fapa.mpc import IsMpc, LipState, MpcParams
 from fapa.plan import Plan
 from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import load_scene
+from fapa.sim.plant import Command, Plant
 from fapa.sim.push import Push
-from fapa.sim.template import TemplatePlant
+from fapa.sim.template import TemplateRunPlant
 from fapa.swing import SwingState, swing_step
 from fapa.telemetry import SoleFrame, TickRecord
 from fapa.world import World
@@ -68,64 +70,6 @@ class RunConfig:
     rrd: Path | None = None
     summary: Path | None = None
     mpc_backend: str = "structured"
-
-
-@dataclass(frozen=True)
-class Command:
-    """What the gait generator sends to a plant for one tick.
-
-    Attributes:
-        zmp_velocity: (3,) ZMP velocity [m/s] (template plant input).
-        com_reference: LIP state at the end of the tick (full-body CoM reference).
-        left: left sole reference.
-        right: right sole reference.
-        support: ``"double"``, ``"left"`` or ``"right"``.
-    """
-
-    zmp_velocity: np.ndarray
-    com_reference: LipState
-    left: SwingState
-    right: SwingState
-    support: str
-
-
-class Plant(Protocol):
-    """What the loop needs of a plant."""
-
-    mass: float
-
-    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
-        """Measured CoM position and velocity (3,), (3,) [m], [m/s]."""
-
-    def step(self, command: Command, dt: float) -> None:
-        """Advance the plant by dt [s]."""
-
-    def failure(self) -> str | None:
-        """Why the robot fell, if it did."""
-
-    def annotate(self) -> dict[str, Any]:
-        """Extra TickRecord fields (measured soles, contact forces, body poses)."""
-
-
-class _TemplateAdapter:
-    """The template plant behind the :class:`Plant` protocol."""
-
-    def __init__(self, eta: float, state: LipState, pushes: tuple[Push, ...]) -> None:
-        self.plant = TemplatePlant(eta, state, pushes)
-        self.mass = 1.0
-
-    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
-        s = self.plant.state
-        return s.com.copy(), s.com_velocity.copy()
-
-    def step(self, command: Command, dt: float) -> None:
-        self.plant.step(command.zmp_velocity, dt)
-
-    def failure(self) -> str | None:
-        return None
-
-    def annotate(self) -> dict[str, Any]:
-        return {}
 
 
 @dataclass
@@ -237,7 +181,25 @@ def run(
 
     a0 = plan.anchor(0)
     lip = LipState(np.array([a0[0], a0[1], a0[2] + params.rest_height]), np.zeros(3), a0.copy())
-    plant: Plant = _TemplateAdapter(params.eta, lip, config.pushes)
+    plant: Plant
+    if config.plant == "template":
+        plant = TemplateRunPlant(params.eta, lip, config.pushes)
+        estimator = ComEstimator(params.eta)
+    else:
+        from fapa.sim.fullbody import FullBodyRunPlant
+
+        fb = FullBodyRunPlant(robot, scene.blocks, plan, config.pushes)
+        plant = fb
+        com0, _ = fb.measure_com()
+        lip = LipState(com0, np.zeros(3), a0.copy())
+        est = robot.extra.get("estimator", {})
+        estimator = ComEstimator(
+            params.eta,
+            float(est.get("gain", 0.05)),
+            float(est.get("reset_threshold", 0.02)),
+        )
+        if recorder is not None:
+            recorder.log_robot_meshes(fb.body_meshes())
 
     end_time = config.duration if config.duration is not None else plan.duration
     steps_planned = len(plan.steps) - 2
@@ -261,7 +223,7 @@ def run(
         for k in range(n_ticks):
             t = k * params.dt
             com, vel = plant.measure_com()
-            state = LipState(com, vel, lip.zmp)
+            state, _ = estimator.update(lip, com, vel)
             t0 = time.perf_counter()
             problem = mpc.build(state, plan, t)
             result = mpc.solve(problem)
@@ -303,7 +265,7 @@ def run(
             else:
                 for f in (plan.steps[lstep - 1], plan.steps[lstep]):
                     feet[f.side] = SwingState.at_rest(f.position, f.theta)
-            command = Command(result.zmp_velocity, lip, feet["left"], feet["right"], support)
+            command = Command(result.zmp_velocity, state, lip, feet["left"], feet["right"], support)
             t1 = time.perf_counter()
             plant.step(command, params.dt)
             split["plant"] += time.perf_counter() - t1

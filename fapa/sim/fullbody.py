@@ -21,7 +21,7 @@ import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -35,8 +35,13 @@ from fapa.kinematics import (
     WholeBodySolution,
     yaw_of,
 )
+from fapa.plan import Plan
 from fapa.robot import RobotParams
 from fapa.sim import mjcf
+from fapa.sim.plant import Command
+from fapa.sim.push import Push
+from fapa.swing import SwingState
+from fapa.telemetry import SoleFrame
 
 log = logging.getLogger(__name__)
 
@@ -489,3 +494,104 @@ def _sole_ref(pose: PoseLike | SoleReference) -> SoleReference:
         return SoleReference(position=np.asarray(pose.position, dtype=float), yaw=float(pose.yaw))
     except AttributeError as exc:
         raise InputError(f"a sole pose needs .position and .yaw, got {pose!r}") from exc
+
+
+class FullBodyRunPlant:
+    """A full-body plant behind the run loop's :class:`fapa.sim.plant.Plant` protocol."""
+
+    def __init__(
+        self, robot: RobotParams, blocks: Any, plan: Plan, pushes: tuple[Push, ...]
+    ) -> None:
+        from fapa.kinematics import SoleReference
+        from fapa.sim.fullbody import FullBodyPlant
+
+        feet = {f.side: f for f in plan.steps[:2]}
+        self.plant = FullBodyPlant(
+            robot,
+            SoleReference(feet["left"].position, feet["left"].theta),
+            SoleReference(feet["right"].position, feet["right"].theta),
+            blocks,
+            ground=False,
+        )
+        self.mass = self.plant.mass
+        for p in pushes:
+            self.plant.apply_push((self.mass * p.acceleration).tolist(), p.t, p.duration)
+        self._sole_ref = SoleReference
+        self._mesh_bodies = sorted({m.body for m in self.meshes_raw()})
+        self._errors: dict[str, float] = {}
+
+    def meshes_raw(self) -> list[Any]:
+        from fapa.sim.mjcf import visual_meshes
+
+        return visual_meshes(self.plant.model)
+
+    def body_meshes(self) -> list[Any]:
+        """One merged mesh per body, vertices in the body frame, for the recorder."""
+        from fapa.viz import BodyMesh
+
+        by_body: dict[int, list[Any]] = {}
+        for m in self.meshes_raw():
+            by_body.setdefault(m.body, []).append(m)
+        out = []
+        for body in self._mesh_bodies:
+            verts, faces, offset = [], [], 0
+            for m in by_body[body]:
+                rot = np.zeros(9)
+
+                mujoco.mju_quat2Mat(rot, np.asarray(m.quaternion, dtype=float))
+                verts.append(np.asarray(m.vertices) @ rot.reshape(3, 3).T + m.position)
+                faces.append(np.asarray(m.faces) + offset)
+                offset += len(m.vertices)
+            out.append(
+                BodyMesh(
+                    by_body[body][0].body_name,
+                    np.concatenate(verts),
+                    np.concatenate(faces),
+                    tuple(float(c) for c in by_body[body][0].rgba),  # type: ignore[arg-type]
+                )
+            )
+        return out
+
+    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.plant.measured_com()
+
+    def step(self, command: Command, dt: float) -> None:
+        ref_cls = self._sole_ref
+
+        def sole(s: SwingState) -> Any:
+            return ref_cls(s.position, s.yaw, s.velocity, s.yaw_rate)
+
+        from fapa.kinematics import WholeBodyReference
+
+        ref = WholeBodyReference(
+            com=command.com_now.com,
+            com_velocity=command.com_reference.com_velocity,
+            left=sole(command.left),
+            right=sole(command.right),
+            support=command.support,  # type: ignore[arg-type]
+        )
+        sol = self.plant.step(ref, dt)
+        swing = command.support if command.support != "double" else None
+        self._errors = {"com": float(np.linalg.norm(sol.com_error))}
+        if swing is not None:
+            err = sol.right_error if swing == "left" else sol.left_error
+            self._errors["swing_foot"] = float(np.linalg.norm(err[:3]))
+
+    def failure(self) -> str | None:
+        return self.plant.fall_reason()
+
+    def annotate(self) -> dict[str, Any]:
+        left, right = self.plant.sole_poses()
+        cl, cr = self.plant.contact_forces()
+        pos, quat_wxyz = self.plant.body_poses()
+        idx = self._mesh_bodies
+        return {
+            "sole_measured": (
+                SoleFrame("left", left.position, left.yaw, cl.normal > 1.0),
+                SoleFrame("right", right.position, right.yaw, cr.normal > 1.0),
+            ),
+            "contact_forces": {"left": cl.force, "right": cr.force},
+            "tracking_error": dict(self._errors),
+            "body_positions": pos[idx],
+            "body_quaternions": quat_wxyz[idx][:, [1, 2, 3, 0]],
+        }

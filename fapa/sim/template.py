@@ -10,11 +10,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Any
 
 import numpy as np
 
 from fapa.model import lip_flow
 from fapa.mpc import LipState
+from fapa.sim.plant import Command
 from fapa.sim.push import Push
 
 
@@ -58,3 +60,24 @@ class TemplatePlant:
             m = lip_flow(self.eta, m, zmp_velocity, b - a, acc)
         self.state = LipState.from_matrix(m)
         self.t = t1
+
+
+class TemplateRunPlant:
+    """The template plant behind the run loop's :class:`fapa.sim.plant.Plant` protocol."""
+
+    def __init__(self, eta: float, state: LipState, pushes: tuple[Push, ...]) -> None:
+        self.plant = TemplatePlant(eta, state, pushes)
+        self.mass = 1.0
+
+    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.plant.state
+        return s.com.copy(), s.com_velocity.copy()
+
+    def step(self, command: Command, dt: float) -> None:
+        self.plant.step(command.zmp_velocity, dt)
+
+    def failure(self) -> str | None:
+        return None
+
+    def annotate(self) -> dict[str, Any]:
+        return {}
