@@ -93,7 +93,8 @@ def lip_flow(
     e_dot = v - u
     e_new = ch * e + (sh / eta) * e_dot
     e_dot_new = eta * sh * e + ch * e_dot
-    z_new = z + u * duration
-    c_new = e_new + z_new - a / eta**2
-    v_new = e_dot_new + u
-    return np.stack([c_new, v_new, z_new], axis=1)
+    out = np.empty((3, 3))
+    out[:, 2] = z + u * duration
+    out[:, 0] = e_new + out[:, 2] - a / eta**2
+    out[:, 1] = e_dot_new + u
+    return out

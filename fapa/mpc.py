@@ -21,6 +21,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import proxsuite
@@ -260,6 +261,14 @@ def feasibility_from(
     return Feasibility(lower=wsum - wtot * half, upper=wsum + wtot * half, value=value)
 
 
+@lru_cache(maxsize=8)
+def _offsets(dt: float, count: int) -> np.ndarray:
+    """Sample offsets δ, 2δ … count·δ [s] (read-only, cached)."""
+    out = dt * np.arange(1, count + 1)
+    out.setflags(write=False)
+    return out
+
+
 def build_problem(
     state: LipState, plan: Plan, t: float, params: MpcParams, row: StabilityRow | None = None
 ) -> MpcProblem:
@@ -273,8 +282,7 @@ def build_problem(
     origin = support.position
     yaw = support.theta
     x0 = frame_state(state, origin, yaw, params.rest_height)
-    times = t + params.dt * np.arange(1, params.P + 1)
-    world_c = plan.box_centres(times)
+    world_c = plan.box_centres(t + _offsets(params.dt, params.P))
     r = rotation(yaw)
     centres = np.empty_like(world_c)
     centres[:, :2] = (world_c[:, :2] - origin[:2]) @ r

@@ -196,7 +196,8 @@ class Plan:
         j0 = int(np.searchsorted(starts[1:] + tds[1:], times[0], side="left")) + 1
         j1 = int(np.searchsorted(starts[1:], times[-1], side="right")) + 1
         j0, j1 = min(j0, n), min(max(j1, j0), n)
-        out = np.tile(anchors[j0 - 1], (times.size, 1))
+        out = np.empty((times.size, 3))
+        out[:] = anchors[j0 - 1]
         if j1 > j0:
             js = np.arange(j0, j1)
             width = np.maximum(tds[js], 1e-12)
