@@ -166,8 +166,11 @@ def run(
     world, plan = scene.build(robot)
     params = MpcParams.for_robot(robot)
     mpc = IsMpc(params, backend=config.mpc_backend)
-    if config.adapt != "none":
-        raise InputError(f"adaptation {config.adapt!r} is not available yet")
+    adaptation = (
+        AdaptationLoop.create(robot, world, params, config.adapt, config.fapa_solver)
+        if config.adapt != "none"
+        else None
+    )
 
     recorder = None
     if config.rrd is not None:
@@ -212,7 +215,8 @@ def run(
     outcome, reason = "completed", ""
     t = 0.0
     ticks: list[TickRecord] = []
-    split = {"mpc": 0.0, "plant": 0.0, "recording": 0.0}
+    split = {"mpc": 0.0, "fapa": 0.0, "plant": 0.0, "recording": 0.0}
+    adapted_range: range | None = None
     pushes = list(config.pushes)
     # Per push: the CoM velocity change the LIP did not predict, summed over the
     # ticks the push overlaps (exactly A·duration on the template plant).
@@ -226,6 +230,20 @@ def run(
             state, _ = estimator.update(lip, com, vel)
             t0 = time.perf_counter()
             problem = mpc.build(state, plan, t)
+            split["mpc"] += time.perf_counter() - t0
+            if adaptation is not None and adaptation.due(k, problem.feasibility.margin):
+                tf = time.perf_counter()
+                new_plan, res = adaptation.step(state, plan, candidate, t)
+                split["fapa"] += time.perf_counter() - tf
+                if recorder is not None:
+                    recorder.log_fapa(t, res.solve_time * 1e3, res.found, new_plan is not plan)
+                if new_plan is not plan:
+                    plan = new_plan
+                    problem = mpc.build(state, plan, t)
+                    adapted_range = range(res.l, res.l + len(res.subplan))
+                    if recorder is not None:
+                        recorder.log_plan(t, plan, _executed(plan, t), adapted_range)
+            t0 = time.perf_counter()
             result = mpc.solve(problem)
             split["mpc"] += time.perf_counter() - t0
             solve_ms.append(result.solve_time * 1e3)
@@ -317,11 +335,7 @@ def run(
                                 force=plant.mass * p.magnitude,
                             )
                     if k % 10 == 0:
-                        executed = (
-                            sum(1 for j in range(2, len(plan.steps)) if plan.start_times[j] <= t)
-                            + 2
-                        )
-                        recorder.log_plan(t + params.dt, plan, executed, None)
+                        recorder.log_plan(t + params.dt, plan, _executed(plan, t), adapted_range)
                         recorder.log_timing(t + params.dt, candidate, plan)
                 split["recording"] += time.perf_counter() - t2
         else:
@@ -355,6 +369,7 @@ def run(
             "fallbacks": mpc.fallbacks,
             "solve_ms": {k2: round(v, 4) for k2, v in _stats(solve_ms).items()},
         },
+        "fapa": adaptation.summary() if adaptation is not None else None,
         "real_time_factor": round(t / wall, 2) if wall > 0 else None,
         "wall_time_s": round(wall, 3),
         "tick_ms": {k2: round(v * 1e3 / n_done, 4) for k2, v in split.items()},
@@ -369,6 +384,95 @@ def run(
     if config.summary is not None:
         write_summary(Path(config.summary), summary)
     return RunResult(summary=summary, ticks=ticks, plan=plan, candidate=candidate, world=world)
+
+
+def _executed(plan: Plan, t: float) -> int:
+    """Footsteps [0, n) already placed at time t [s]."""
+    starts = plan.start_times
+    return 2 + sum(1 for j in range(2, len(plan.steps)) if starts[j] <= t + 1e-9)
+
+
+@dataclass
+class AdaptationLoop:
+    """FAPA in the loop: when it runs, what it did, and its statistics.
+
+    FAPA is scheduled at 10 Hz (every ``period`` ticks) and also runs at once
+    when the IS-MPC feasibility margin (eq. 9) falls below ``margin_trigger``:
+    a push between two scheduled runs would otherwise leave the MPC infeasible
+    for up to 100 ms. A scheduled run is skipped when the current subplan is the
+    candidate's and the margin is comfortable. A failed or timed-out solve never
+    stops the run: the last valid plan is kept and the failure counted.
+
+    Attributes:
+        fapa: the adaptation module.
+        horizon: F, the number of footsteps adapted after the current one.
+        period: scheduled period in MPC ticks (10 = 10 Hz).
+        margin_trigger: feasibility margin [m] below which FAPA runs at once.
+    """
+
+    fapa: Any
+    horizon: int
+    period: int = 10
+    margin_trigger: float = 1e-3
+    solves: int = 0
+    failures: int = 0
+    adaptations: int = 0
+    nlp_solves: int = 0
+    solve_ms: list[float] = field(default_factory=list)
+    failure_reasons: dict[str, int] = field(default_factory=dict)
+    _last_tick: int = -1
+    _tick: int = 0
+    _differs: bool = False
+
+    @classmethod
+    def create(
+        cls, robot: RobotParams, world: World, params: MpcParams, mode: str, solver: str
+    ) -> AdaptationLoop:
+        """Build FAPA for a run (raises InputError for an unknown solver)."""
+        from fapa.adaptation import Fapa
+
+        fapa = Fapa(robot, world, params, mode=mode, solver=solver)
+        return cls(fapa=fapa, horizon=fapa.params.horizon)
+
+    def due(self, tick: int, margin: float) -> bool:
+        """Whether FAPA runs at this tick."""
+        self._tick = tick
+        if margin < self.margin_trigger:
+            return tick != self._last_tick
+        return tick % self.period == 0 and (self._differs or margin < 5 * self.margin_trigger)
+
+    def step(self, state: LipState, plan: Plan, candidate: Plan, t: float) -> tuple[Plan, Any]:
+        """Run FAPA; the plan to use (overridden when adapted) and the result."""
+        self._last_tick = self._tick
+        res = self.fapa.adapt(state, plan, candidate, t)
+        self.solves += 1
+        self.nlp_solves += int(getattr(res, "solves", 1))
+        self.solve_ms.append(res.solve_time * 1e3)
+        new = plan
+        if not res.found:
+            self.failures += 1
+            self.failure_reasons[res.status] = self.failure_reasons.get(res.status, 0) + 1
+            log.info("FAPA failed at t=%.2f s: %s", t, res.status)
+        elif res.adapted:
+            new = plan.override(res.l, res.subplan)
+            self.adaptations += 1
+        l = res.l
+        self._differs = new.subplan(l, self.horizon) != candidate.subplan(l, self.horizon)
+        return new, res
+
+    def summary(self) -> dict[str, Any]:
+        """The ``fapa`` block of the run summary."""
+        st = _stats(self.solve_ms)
+        return {
+            "mode": self.fapa.mode,
+            "solver": self.fapa.solver,
+            "solves": self.solves,
+            "failures": self.failures,
+            "failure_reasons": dict(self.failure_reasons),
+            "adaptations": self.adaptations,
+            "nlp_solves": self.nlp_solves,
+            "solve_ms": {k: round(st[k], 4) for k in ("mean", "std", "max", "median")},
+        }
 
 
 def _push_report(push: Push, mass: float, dv: np.ndarray, applied: bool) -> dict[str, Any]:
