@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fapa.errors import FapaError, InputError
 from fapa.estimator import ComEstimator
@@ -160,6 +161,17 @@ def run(
         keep_ticks: keep every :class:`TickRecord` in the result.
         on_tick: called with each tick record.
     """
+    # The MPC's matrices are small: multi-threaded BLAS only adds contention
+    # (measured: solve-time spikes of 10-50 ms on 2 cores). One thread per run.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(config, keep_ticks, on_tick)
+
+
+def _run(
+    config: RunConfig,
+    keep_ticks: bool,
+    on_tick: Callable[[TickRecord], None] | None,
+) -> RunResult:
     check_config(config)
     robot = resolve_robot(config)
     scene = load_scene(config.scene)
