@@ -83,10 +83,13 @@ class RunResult:
         plan: the plan as executed (after every override).
         candidate: the candidate plan.
         world: the world.
+        overrides: (time [s], first index l, plan after the override) of every
+            plan override, when ticks are kept.
     """
 
     summary: dict[str, Any]
     ticks: list[TickRecord] = field(default_factory=list)
+    overrides: list[tuple[float, int, Plan]] = field(default_factory=list)
     plan: Plan | None = None
     candidate: Plan | None = None
     world: World | None = None
@@ -229,6 +232,7 @@ def _run(
     ticks: list[TickRecord] = []
     split = {"mpc": 0.0, "fapa": 0.0, "plant": 0.0, "recording": 0.0}
     adapted_range: range | None = None
+    overrides: list[tuple[float, int, Plan]] = []
     pushes = list(config.pushes)
     # Per push: the CoM velocity change the LIP did not predict, summed over the
     # ticks the push overlaps (exactly A·duration on the template plant).
@@ -251,6 +255,8 @@ def _run(
                     recorder.log_fapa(t, res.solve_time * 1e3, res.found, new_plan is not plan)
                 if new_plan is not plan:
                     plan = new_plan
+                    if keep_ticks:
+                        overrides.append((t, res.l, plan))
                     problem = mpc.build(state, plan, t)
                     adapted_range = range(res.l, res.l + len(res.subplan))
                     if recorder is not None:
@@ -395,7 +401,14 @@ def _run(
         summary["rrd"] = str(config.rrd)
     if config.summary is not None:
         write_summary(Path(config.summary), summary)
-    return RunResult(summary=summary, ticks=ticks, plan=plan, candidate=candidate, world=world)
+    return RunResult(
+        summary=summary,
+        ticks=ticks,
+        overrides=overrides,
+        plan=plan,
+        candidate=candidate,
+        world=world,
+    )
 
 
 def _executed(plan: Plan, t: float) -> int:
