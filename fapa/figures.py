@@ -94,33 +94,32 @@ def plot_run(
     from matplotlib.patches import Polygon
 
     assert result.world is not None and result.plan is not None and result.candidate is not None
-    fig = plt.figure(figsize=(11, 6.2))
-    gs = fig.add_gridspec(2, 1, height_ratios=[4.2, 1.0], hspace=0.25)
+    xs = np.array([f.x for f in result.candidate.steps] + [f.x for f in result.plan.steps])
+    ys = np.array([f.y for f in result.candidate.steps] + [f.y for f in result.plan.steps])
+    xlim = (xs.min() - 0.3, xs.max() + 0.3)
+    ylim = (ys.min() - 0.3, ys.max() + 0.3)
+    aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
+    fig = plt.figure(figsize=(11, 11 * aspect + 1.9))
+    gs = fig.add_gridspec(2, 1, height_ratios=[11 * aspect, 1.1], hspace=0.35)
     ax = fig.add_subplot(gs[0])
     zs = [p.z for p in result.world.patches]
     zmin, zmax = min(zs), max(zs)
-    cmap = plt.get_cmap("Greys")
+    cmap = plt.get_cmap("YlOrBr")
     for p in result.world.patches:
-        shade = 0.12 + 0.3 * ((p.z - zmin) / (zmax - zmin) if zmax > zmin else 0.0)
+        shade = 0.05 + 0.3 * ((p.z - zmin) / (zmax - zmin) if zmax > zmin else 0.0)
         ax.add_patch(
             Polygon(
                 p.vertices,
                 closed=True,
                 facecolor=cmap(shade),
-                edgecolor="#999999",
+                edgecolor="#b0a080",
                 lw=0.6,
                 zorder=0,
             )
         )
-        cx, cy = p.centroid
-        ax.text(
-            cx,
-            cy + 0.45 * (p.vertices[:, 1].max() - cy),
-            f"z={p.z:.2f}",
-            fontsize=7,
-            ha="center",
-            color="#555555",
-        )
+        cx, _ = p.centroid
+        if xlim[0] < cx < xlim[1]:
+            ax.text(cx, ylim[1] - 0.06, f"z={p.z:.2f}", fontsize=7, ha="center", color="#6b5a3a")
     length, width = foot
     for f in result.candidate.steps:
         _sole(ax, f, length, width, CANDIDATE, False, 2)
@@ -150,13 +149,11 @@ def plot_run(
     if adapted:
         ax.plot([], [], color=ADAPTED, label="adapted subplan")
     ax.set_aspect("equal")
-    xs = np.array([f.x for f in result.candidate.steps] + [f.x for f in result.plan.steps])
-    ys = np.array([f.y for f in result.candidate.steps] + [f.y for f in result.plan.steps])
-    ax.set_xlim(xs.min() - 0.3, xs.max() + 0.3)
-    ax.set_ylim(ys.min() - 0.3, ys.max() + 0.3)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="upper right", fontsize=8, ncol=5)
+    ax.legend(loc="lower right", fontsize=8, ncol=5)
     if title:
         ax.set_title(title, fontsize=10)
     bx = fig.add_subplot(gs[1])
