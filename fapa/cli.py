@@ -72,6 +72,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-rrd", action="store_true", help="do not write a recording")
     r.add_argument("--summary", type=Path, default=None, help="write the summary JSON here")
 
+    sw = sub.add_parser("sweep", help="run a push-recovery sweep (a TOML spec) into a folder")
+    sw.add_argument("spec", type=Path, help="sweep spec (.toml), see experiments/sweeps/")
+    sw.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: the cores)"
+    )
+    where.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler's cluster"
+    )
+    sw.add_argument("--plot", action="store_true", help="also write the plots (as fapa plot)")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    pl = sub.add_parser("plot", help="plot a sweep's results (PNG files in its folder)")
+    pl.add_argument("dir", type=Path, metavar="DIR", help="output folder of fapa sweep")
+
     sub.add_parser("scenes", help="list the shipped scenes")
     sub.add_parser("robots", help="list the shipped robots")
     return parser
@@ -134,6 +150,46 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_INTERNAL if result.summary["outcome"] == "error" else EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from fapa.sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec)
+    result = run_sweep(
+        spec,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
+    print(result.summary_md)
+    print(
+        f"{result.new_runs} runs made, {result.reused_runs} already recorded, "
+        f"{result.wall_time_s:.1f} s; results: {args.out / 'runs'}, "
+        f"table: {args.out / 'summary.md'}"
+    )
+    if args.plot:
+        from fapa.sweep_plots import plot_sweep
+
+        for path in plot_sweep(args.out):
+            print(f"plot: {path}")
+    if result.lost_runs:
+        print(
+            f"fapa: {result.lost_runs} runs could not be executed; "
+            "run the same command again to retry them",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    return EXIT_OK
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from fapa.sweep_plots import plot_sweep
+
+    for path in plot_sweep(args.dir):
+        print(f"plot: {path}")
+    return EXIT_OK
+
+
 def _cmd_scenes() -> int:
     from fapa.scene import available_scenes
 
@@ -163,6 +219,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
         if args.command == "scenes":
             return _cmd_scenes()
         if args.command == "robots":
