@@ -164,6 +164,8 @@ class WholeBodyReference:
         right: right sole reference.
         support: ``"double"``, ``"left"`` (left foot on the ground, right
             swinging) or ``"right"``.
+        zmp: ZMP of the gait generator [m], (3,), if known: it splits the
+            load between the soles in double support (torque feed-forward).
     """
 
     com: np.ndarray
@@ -171,10 +173,13 @@ class WholeBodyReference:
     left: SoleReference
     right: SoleReference
     support: Support = "double"
+    zmp: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "com", _vec3(self.com, "CoM reference"))
         object.__setattr__(self, "com_velocity", _vec3(self.com_velocity, "CoM velocity"))
+        if self.zmp is not None:
+            object.__setattr__(self, "zmp", _vec3(self.zmp, "ZMP reference"))
         if self.support not in SUPPORTS:
             raise InputError(f"unknown support {self.support!r}; expected one of {SUPPORTS}")
 

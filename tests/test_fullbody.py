@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -279,3 +280,235 @@ def test_bad_pushes_and_periods_are_rejected(stood):
         plant.apply_push([1.0, 0.0], plant.time + 1.0, 0.1)
     with pytest.raises(InputError, match="multiple"):
         plant.step(_stand_ref(plant), 0.0105)
+
+
+# --------------------------------------------------------------------------- closed loop
+# The whole stack (IS-MPC, swing, whole-body IK, MuJoCo) through fapa.run.
+
+LANDING_XY = 0.01  # [m] measured sole vs planned footstep, horizontally
+LANDING_Z = 0.005  # [m] vertically
+LANDING_YAW = 0.02  # [rad]
+
+
+def _landings(result):
+    """(footstep, measured sole) at the middle of the double support after each landing."""
+    plan, ticks = result.plan, result.ticks
+    times = np.array([t.t for t in ticks])
+    out = []
+    for j in range(2, len(plan.steps)):
+        f = plan.steps[j]
+        t_check = plan.start_times[j] + 0.5 * f.t_ds
+        k = int(np.argmin(np.abs(times - t_check)))
+        if abs(times[k] - t_check) > 0.011:
+            break
+        out.append((f, next(s for s in ticks[k].sole_measured if s.side == f.side)))
+    return out
+
+
+def _assert_landed_on_plan(result, at_least):
+    landings = _landings(result)
+    assert len(landings) >= at_least
+    for f, sole in landings:
+        assert np.linalg.norm(sole.position[:2] - f.position[:2]) < LANDING_XY
+        assert abs(sole.position[2] - f.position[2]) < LANDING_Z
+        assert abs(sole.yaw - f.theta) < LANDING_YAW
+        assert sole.in_contact
+
+
+@pytest.fixture(scope="module")
+def walked_on_empty():
+    from fapa.run import RunConfig, run
+
+    return run(RunConfig(scene="empty", plant="talos", duration=4.5), keep_ticks=True)
+
+
+@pytest.fixture(scope="module")
+def stepped_up():
+    from fapa.run import RunConfig, run
+
+    return run(RunConfig(scene="two-patches", plant="talos", duration=5.5), keep_ticks=True)
+
+
+def test_the_closed_loop_walks_three_steps_with_every_mpc_tick_feasible(walked_on_empty):
+    s = walked_on_empty.summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["mpc"]["infeasible"] == 0
+    assert s["steps_taken"] >= 3
+
+
+def test_closed_loop_feet_land_on_the_plan(walked_on_empty):
+    _assert_landed_on_plan(walked_on_empty, at_least=3)
+
+
+def test_the_measured_com_follows_the_lip_reference(walked_on_empty):
+    err = np.array([np.linalg.norm(t.com - t.com_reference) for t in walked_on_empty.ticks])
+    assert err.max() < 0.005
+    margins = np.array([t.margins for t in walked_on_empty.ticks])
+    assert margins.min() > 0.005  # the template itself keeps ≈ 0.010 m on this plan
+
+
+def test_it_steps_up_onto_the_platform_and_lands_on_the_plan(stepped_up):
+    s = stepped_up.summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["mpc"]["infeasible"] == 0
+    plan = stepped_up.plan
+    up = next(j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0)
+    landings = _landings(stepped_up)
+    assert len(landings) > up - 2  # the first footstep up has landed
+    _assert_landed_on_plan(stepped_up, at_least=up - 1)
+
+
+def test_a_moderate_push_is_recovered_and_reported(talos):
+    from fapa.run import RunConfig, run
+    from fapa.sim.push import make_push
+
+    push = make_push(2.7, 3.0, (0.0, 1.0, 0.0), 0.01)  # mid single support, 3 m/s² × 10 ms
+    s = run(RunConfig(scene="empty", plant="talos", duration=4.0, pushes=(push,))).summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["mpc"]["infeasible"] == 0
+    (report,) = s["pushes"]
+    assert report["applied"]
+    assert report["force_N"] == pytest.approx(talos.mass * 3.0, rel=1e-3)
+    assert report["impulse_Ns"] == pytest.approx(talos.mass * 3.0 * 0.01, rel=1e-3)
+    assert report["dv_expected_mps"] == pytest.approx(0.03)
+    # the physics delivers most of A·duration to the CoM (the stance foot takes a little)
+    assert 0.7 * 0.03 < report["dv_measured_along_mps"] < 1.1 * 0.03
+
+
+def test_the_plant_measures_a_push_through_the_momentum_balance(talos):
+    from fapa.scene import load_scene
+    from fapa.sim.fullbody import FullBodyRunPlant
+    from fapa.sim.push import make_push
+
+    scene = load_scene("empty")
+    _, plan = scene.build(talos)
+    push = make_push(0.3, 2.0, (1.0, 0.0, 0.0), 0.05)
+    plant = FullBodyRunPlant(talos, scene.blocks, plan, (push,))
+    ref = _stand_ref(plant.plant)
+    measured = np.zeros(3)
+    quiet = 0.0
+    while plant.plant.time < 0.6 - 1e-9:
+        t = plant.plant.time
+        plant.plant.step(ref, DT)
+        dv = plant.external_velocity_change()
+        if 0.3 - 1e-9 <= t < 0.35 - 1e-9:
+            measured += dv
+        else:
+            quiet = max(quiet, float(np.abs(dv).max()))
+    np.testing.assert_allclose(measured, [0.1, 0.0, 0.0], atol=2e-3)
+    assert quiet < 5e-4
+
+
+# --------------------------------------------------------------------------- servo gains, feed-forward
+
+
+@pytest.fixture(scope="module")
+def fresh(talos):
+    return FullBodyPlant(talos, LEFT, RIGHT)
+
+
+def test_the_swinging_leg_gets_its_swing_gains_without_a_torque_jump(fresh):
+    plant = fresh
+    plant.step(_stand_ref(plant), DT)
+    stance = plant.servo_gains()
+    q = plant.data.qpos[plant._act_q]
+    torque_before = stance[:, 0] * (plant.q_desired[plant._act_q] - q)
+    ref = _stand_ref(plant)
+    swing_ref = WholeBodyReference(ref.com, ref.com_velocity, ref.left, ref.right, "left")
+    plant._schedule_servos(swing_ref.support)
+    gains = plant.servo_gains()
+    torque_after = gains[:, 0] * (plant.q_desired[plant._act_q] - q)
+    np.testing.assert_allclose(torque_after, torque_before, atol=1e-9)
+    right, left = plant._leg["right"], plant._leg["left"]
+    assert right.sum() == 6 and left.sum() == 6
+    assert np.all(gains[right, 0] < stance[right, 0])
+    np.testing.assert_allclose(gains[~right], stance[~right])
+    plant._schedule_servos("double")
+    np.testing.assert_allclose(plant.servo_gains(), stance)
+
+
+def test_the_feedforward_carries_the_load_so_the_leg_servos_barely_deflect(talos):
+    deflections = {}
+    for ff in (True, False):
+        from fapa.sim.fullbody import PlantOptions
+
+        plant = FullBodyPlant(talos, LEFT, RIGHT, options=PlantOptions(feedforward=ff))
+        ref = _stand_ref(plant)
+        for _ in range(50):
+            plant.step(ref, DT)
+        legs = plant._leg["left"] | plant._leg["right"]
+        dq = plant.q_desired[plant._act_q] - plant.data.qpos[plant._act_q]
+        deflections[ff] = float(np.abs(dq[legs]).max())
+        if ff:
+            # the servo torque left is a small correction of the feed-forward
+            tau = plant.data.actuator_force[legs]
+            assert np.abs(tau - plant.last_feedforward[legs]).max() < 0.1 * np.abs(tau).max()
+    assert deflections[True] < 0.2 * deflections[False]
+
+
+def test_the_load_split_follows_the_zmp_between_the_soles(fresh):
+    ref = _stand_ref(fresh)
+    left_zmp = WholeBodyReference(
+        ref.com, ref.com_velocity, ref.left, ref.right, "double", zmp=LEFT.position
+    )
+    assert fresh.load_split(left_zmp) == pytest.approx((1.0, 0.0))
+    mid = WholeBodyReference(ref.com, ref.com_velocity, ref.left, ref.right, zmp=np.zeros(3))
+    assert fresh.load_split(mid) == pytest.approx((0.5, 0.5))
+    single = WholeBodyReference(ref.com, ref.com_velocity, ref.left, ref.right, "right")
+    assert fresh.load_split(single) == (0.0, 1.0)
+
+
+# --------------------------------------------------------------------------- swing clearance
+
+
+@dataclass(frozen=True)
+class _Block:
+    x: float
+    y: float
+    lx: float
+    ly: float
+    z: float
+    yaw: float = 0.0
+
+
+RISER_X = 0.125  # the step up starts 2 cm in front of the toe (sole 0.21 m long)
+STAIR = (_Block(0.0, 0.0, 1.0, 1.0, 0.0), _Block(RISER_X + 0.5, 0.0, 1.0, 1.0, 0.05))
+
+
+def _swing(blocks, target, duration=0.6, height=0.05, dt=0.01):
+    """(gait generator swing reference, filtered sole reference) per tick of one swing."""
+    from fapa.sim.fullbody import SwingClearance
+    from fapa.swing import SwingState, swing_step
+
+    start = SwingState.at_rest(np.array([0.0, -0.1, 0.0]), 0.0)
+    clearance = SwingClearance(blocks, 0.21, 0.13)
+    clearance.start(start)
+    ref, out = start, []
+    n = round(duration / dt)
+    for k in range(n):
+        ref = swing_step(ref, 0.0, np.asarray(target), 0.0, height, k * dt, duration, dt)
+        out.append((ref, clearance.step(ref)))
+    return out, clearance
+
+
+def test_on_flat_ground_the_swing_reference_passes_unchanged():
+    out, clearance = _swing((_Block(0.0, 0.0, 3.0, 3.0, 0.0),), [0.5, -0.1, 0.0])
+    for ref, sole in out:
+        np.testing.assert_allclose(sole.position, ref.position)
+        np.testing.assert_allclose(sole.velocity, ref.velocity)
+    assert clearance.held_ticks == 0
+
+
+def test_the_sole_rises_above_a_riser_before_it_moves_over_it():
+    out, clearance = _swing(STAIR, [0.5, -0.1, 0.05])
+    assert clearance.held_ticks > 0
+    for _, sole in out:
+        toe = sole.position[0] + 0.105
+        if toe > RISER_X:  # over the higher block: the sole is above it
+            assert sole.position[2] >= 0.05 - 1e-9
+    # the gait generator's own reference would have hit the riser
+    assert any(r.position[0] + 0.105 > RISER_X and r.position[2] < 0.05 for r, _ in out)
+    # and the filtered sole lands where the reference does, on time
+    final_ref, final = out[-1]
+    np.testing.assert_allclose(final.position, final_ref.position, atol=1e-3)
+    assert float(np.linalg.norm(final.velocity)) < 0.05

@@ -173,6 +173,8 @@ def test_bad_inputs_are_rejected(controller, standing):
         WholeBodyReference(np.zeros(3), np.zeros(3), LEFT, RIGHT, support="both")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="3 finite"):
         SoleReference(np.zeros(2))
+    with pytest.raises(InputError, match="ZMP"):
+        WholeBodyReference(np.zeros(3), np.zeros(3), LEFT, RIGHT, zmp=np.array([0.0, np.nan, 0.0]))
 
 
 def test_rotation_helpers():

@@ -142,3 +142,17 @@ def test_a_robot_without_model_table_is_rejected():
 def test_a_bad_block_is_rejected(talos):
     with pytest.raises(RobotError, match="size"):
         mjcf.build_model(talos, [_Block(0.0, 0.0, 0.0, 1.0, 0.1)])
+
+
+def test_soles_and_terrain_get_the_configured_contact_softness(talos, model):
+    solref = mjcf.model_config(talos).contact_solref
+    assert solref == (0.005, 1.0)
+    for name in (mjcf.LEFT_SOLE_GEOM, mjcf.RIGHT_SOLE_GEOM, "block_0", mjcf.GROUND_GEOM):
+        np.testing.assert_allclose(model.geom_solref[model.geom(name).id], solref)
+
+
+def test_leg_servos_have_softer_swing_gains(talos):
+    cfg = mjcf.model_config(talos)
+    knee, shoulder = cfg.servo_for("leg_left_4_joint"), cfg.servo_for("arm_left_1_joint")
+    assert knee.swing_kp is not None and knee.swing_kp < knee.kp
+    assert shoulder.swing_kp is None

@@ -2,16 +2,24 @@
 
 Every control tick (:meth:`FullBodyPlant.step`):
 
-1. the whole-body controller solves q̇* at the measured configuration;
-2. the desired joint positions q_d are integrated with q̇* along the physics
-   sub-steps, and each servo gets ``kp (q_d − q) + kv (q̇* − q̇)`` (one MuJoCo
-   position actuator per joint: ``ctrl = q_d + (kv / kp) q̇*``);
-3. ``mj_step`` runs for the control period; scheduled pushes act on the
+1. the leg that swings gets its swing servo gains, the others their stance
+   gains (:meth:`FullBodyPlant._schedule_servos`, the servo torque kept
+   continuous);
+2. the whole-body controller solves q̇* at the measured configuration;
+3. the inverse dynamics of the desired motion, with the load on the
+   supporting soles, gives feed-forward joint torques τ_ff
+   (:meth:`FullBodyPlant.feedforward_torques`);
+4. the desired joint positions q_d are integrated with q̇* along the physics
+   sub-steps, and each servo gets ``kp (q_d − q) + kv (q̇* − q̇) + τ_ff`` (one
+   MuJoCo position actuator per joint: ``ctrl = q_d + (kv / kp) q̇* + τ_ff / kp``,
+   the total clamped to the joint's effort);
+5. ``mj_step`` runs for the control period; scheduled pushes act on the
    base body through ``xfrc_applied`` for exactly the sub-steps that fall in
    their window.
 
 The base is free (a MuJoCo free joint): the robot stands on its soles through
-real contacts only.
+real contacts only. :class:`FullBodyRunPlant` puts the plant behind the run
+loop's plant protocol, the swing sole through :class:`SwingClearance`.
 """
 
 from __future__ import annotations
@@ -153,12 +161,15 @@ class PlantOptions:
         fall_tilt: the base tilted more than this from upright is a fall [rad].
         max_tracking_error: bound of |q_d − q| of the servo targets [rad] (anti wind-up).
         settle_time: physics time run with the initial targets after placing the robot [s].
+        feedforward: add the inverse-dynamics torques of the desired motion to the
+            servos (see :meth:`FullBodyPlant.feedforward_torques`).
     """
 
     max_tracking_error: float = 0.3
     fall_height: float = 0.6
     fall_tilt: float = 0.8
     settle_time: float = 0.0
+    feedforward: bool = True
 
 
 class FullBodyPlant:
@@ -205,13 +216,18 @@ class FullBodyPlant:
         self._sole_index = {self._left_geom: 0, self._right_geom: 1}
         self._f6 = np.zeros(6)
         self._impulse = np.zeros((2, 3))
+        self._tick_dt = 0.0
+        self._com_velocity_start = np.zeros(3)
         self._sole_bodies = model.geom_bodyid[[self._left_geom, self._right_geom]]
         self._act_q = model.jnt_qposadr[model.actuator_trnid[:, 0]]
         free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
         self._free_q = slice(int(model.jnt_qposadr[free]), int(model.jnt_qposadr[free]) + 7)
         self._act_v = model.jnt_dofadr[model.actuator_trnid[:, 0]]
         kp = model.actuator_gainprm[:, 0]
+        self._kp = kp.copy()
         self._kv_over_kp = -model.actuator_biasprm[:, 2] / kp
+        self._setup_servo_schedule()
+        self._setup_feedforward()
         self._pushes: list[_PushState] = []
         self._warnings_seen = self.data.warning.number.copy()
         self.mujoco_warnings: list[str] = []
@@ -319,6 +335,21 @@ class FullBodyPlant:
         period it is the mean contact force of the tick.
         """
         return self._impulse[0].copy(), self._impulse[1].copy()
+
+    def external_impulse(self) -> np.ndarray:
+        """Impulse of the external forces other than gravity and sole contacts, last tick [N s].
+
+        The momentum balance of the whole robot over the control tick,
+        m Δv_CoM − (contact impulse on the soles) − m g Δt: what pushed the
+        robot besides the terrain under its feet (a push; zero otherwise, up
+        to the integration error). It is what a robot measures with its
+        ankle force/torque sensors and its CoM velocity estimate.
+        """
+        _, v1 = self.measured_com()
+        dt = self._tick_dt
+        gravity = self.mass * np.asarray(self.model.opt.gravity) * dt
+        contact = self._impulse[0] + self._impulse[1]
+        return self.mass * (v1 - self._com_velocity_start) - contact - gravity
 
     def terrain_contacts(self) -> list[str]:
         """Names of the bodies, other than the soles, touching the terrain."""
@@ -432,17 +463,23 @@ class FullBodyPlant:
                 f"step {h} s"
             )
         t0 = time.perf_counter()
+        self._schedule_servos(ref.support)
+        _, self._com_velocity_start = self.measured_com()
         sol = self.controller.solve(data.qpos, ref, dt_control)
         t1 = time.perf_counter()
         qdot = sol.velocity
         self.qdot_desired = qdot
         joints_qdot = qdot[self._act_v]
         ff = self._kv_over_kp * joints_qdot
+        if self.options.feedforward:
+            # a position servo adds τ_ff when its target is shifted by τ_ff / kp
+            ff = ff + self.feedforward_torques(ref, qdot, dt_control) / self._kp
         # anti wind-up: the targets stay within a bound of the measured joints
         q_meas = data.qpos[self._act_q]
         bound = self.options.max_tracking_error
         q_start = np.clip(self.q_desired[self._act_q], q_meas - bound, q_meas + bound)
         self._impulse[:] = 0.0
+        self._tick_dt = n_sub * h
         for i in range(n_sub):
             # the servo targets move along q̇* through the control period
             data.ctrl[:] = q_start + ((i + 1) * h) * joints_qdot + ff
@@ -465,6 +502,151 @@ class FullBodyPlant:
         self._ticks += 1
         self.last_solution = sol
         return sol
+
+    # -- servo gains by support ------------------------------------------------------
+
+    def _setup_servo_schedule(self) -> None:
+        model = self.model
+        cfg = self.controller.config
+        stance = np.stack([model.actuator_gainprm[:, 0], -model.actuator_biasprm[:, 2]], axis=1)
+        swing = stance.copy()
+        for a in range(model.nu):
+            group = cfg.servo_for(model.joint(int(model.actuator_trnid[a, 0])).name)
+            if group.swing_kp is not None:
+                swing[a, 0] = group.swing_kp
+            if group.swing_kv is not None:
+                swing[a, 1] = group.swing_kv
+        self._gains_stance, self._gains_swing = stance, swing
+        self._leg = {
+            "left": self._chain_actuators(cfg.left_sole_body),
+            "right": self._chain_actuators(cfg.right_sole_body),
+        }
+        self._swinging: str | None = None
+
+    def _chain_actuators(self, body_name: str) -> np.ndarray:
+        """Mask of the actuators whose joint lies between the base and the body."""
+        model = self.model
+        body = model.body(body_name).id
+        joints: set[int] = set()
+        while body > 0 and body != self._base:
+            start, count = model.body_jntadr[body], model.body_jntnum[body]
+            joints.update(range(start, start + count))
+            body = model.body_parentid[body]
+        return np.array([int(model.actuator_trnid[a, 0]) in joints for a in range(model.nu)])
+
+    def servo_gains(self) -> np.ndarray:
+        """Current (kp [N m/rad], kv [N m s/rad]) of every actuator, shape (nu, 2)."""
+        return np.stack([self.model.actuator_gainprm[:, 0], -self.model.actuator_biasprm[:, 2]], 1)
+
+    def _schedule_servos(self, support: str) -> None:
+        """Swing gains on the swinging leg, stance gains elsewhere; the servo torque stays put.
+
+        When a leg's gains change, its targets are moved so that kp (q_d − q) is
+        the same before and after (a bumpless switch).
+        """
+        swinging = {"left": "right", "right": "left"}.get(support)
+        if swinging == self._swinging:
+            return
+        gains = self._gains_stance.copy()
+        if swinging is not None:
+            mask = self._leg[swinging]
+            gains[mask] = self._gains_swing[mask]
+        model = self.model
+        kp_old = model.actuator_gainprm[:, 0].copy()
+        q = self.data.qpos[self._act_q]
+        qd = self.q_desired[self._act_q]
+        self.q_desired[self._act_q] = q + kp_old / gains[:, 0] * (qd - q)
+        model.actuator_gainprm[:, 0] = gains[:, 0]
+        model.actuator_biasprm[:, 1] = -gains[:, 0]
+        model.actuator_biasprm[:, 2] = -gains[:, 1]
+        self._kp = gains[:, 0].copy()
+        self._kv_over_kp = gains[:, 1] / gains[:, 0]
+        self._swinging = swinging
+
+    # -- inverse-dynamics feed-forward ----------------------------------------------
+
+    def _setup_feedforward(self) -> None:
+        pc = self.pinocchio
+        pm = pc.model
+        # the rotor inertia MuJoCo adds to the actuated joints
+        arm = np.zeros(pm.nv)
+        for jid in range(2, pm.njoints):
+            name = pm.names[jid]
+            arm[pm.joints[jid].idx_v] = self.model.dof_armature[self.model.joint(name).dofadr[0]]
+        pm.armature = arm
+        self._pin_data = pm.createData()
+        cfg = self.controller.config
+        self._sole_frames = (
+            pm.getFrameId(cfg.left_sole_body),
+            pm.getFrameId(cfg.right_sole_body),
+        )
+        names = [self.model.joint(int(j)).name for j in self.model.actuator_trnid[:, 0]]
+        self._act_pin_v = np.array([pm.joints[pm.getJointId(n)].idx_v for n in names])
+        self._v_desired_prev: np.ndarray | None = None
+        self.last_feedforward = np.zeros(self.model.nu)
+        """Feed-forward joint torques of the last tick [N m] (actuator order)."""
+
+    def load_split(self, ref: WholeBodyReference) -> tuple[float, float]:
+        """Share of the weight the (left, right) soles should carry under ``ref`` [-].
+
+        A swinging sole carries nothing; in double support the ZMP of the
+        reference (its CoM when it has none) projected on the segment between
+        the two sole references sets the split.
+        """
+        if ref.support == "left":
+            return 1.0, 0.0
+        if ref.support == "right":
+            return 0.0, 1.0
+        point = ref.zmp if ref.zmp is not None else ref.com
+        left, right = ref.left.position[:2], ref.right.position[:2]
+        axis = left - right
+        n2 = float(axis @ axis)
+        alpha = 0.5 if n2 < 1e-12 else float(np.clip((point[:2] - right) @ axis / n2, 0.0, 1.0))
+        return alpha, 1.0 - alpha
+
+    def feedforward_torques(
+        self, ref: WholeBodyReference, qdot: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Joint torques [N m] (actuator order) realising the desired motion with the soles loaded.
+
+        Inverse dynamics (Pinocchio RNEA) at the measured configuration, the
+        desired velocity q̇* and the acceleration of q̇* since the last tick:
+        τ_id = M a + h. The base rows of τ_id are what the contact wrenches F_i
+        of the supporting soles must provide, Σ J_i,baseᵀ F_i = τ_id,base; the
+        wrenches minimise Σ ‖F_i‖² / w_i with the load split w_i of
+        :meth:`load_split` (in single support the stance wrench is then
+        unique), and the joints get τ = τ_id,joints − Σ J_i,jointsᵀ F_i. The
+        servos then only correct what the model does not predict, instead of
+        holding the load through their deflection.
+
+        Args:
+            ref: the reference of the tick (support, sole and ZMP references).
+            qdot: q̇* of the tick (MuJoCo tangent layout, nv).
+            dt: control period [s].
+        """
+        import pinocchio as pin
+
+        pc, pm, pd = self.pinocchio, self.pinocchio.model, self._pin_data
+        q, v = pc.to_pinocchio(self.data.qpos, qdot)
+        prev = self._v_desired_prev
+        a = np.zeros(pm.nv) if prev is None else (v - prev) / dt
+        self._v_desired_prev = v
+        tau = pin.rnea(pm, pd, q, v, a)
+        pin.computeJointJacobians(pm, pd, q)
+        pin.updateFramePlacements(pm, pd)
+        weights = self.load_split(ref)
+        jacs = [
+            (w, pin.getFrameJacobian(pm, pd, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED))
+            for w, f in zip(weights, self._sole_frames, strict=True)
+            if w > 0.0
+        ]
+        gram = sum(w * j[:, :6].T @ j[:, :6] for w, j in jacs)
+        lam = np.linalg.solve(gram, tau[:6])
+        for w, j in jacs:
+            tau[6:] -= j[:, 6:].T @ (w * j[:, :6] @ lam)
+        out = tau[self._act_pin_v]
+        self.last_feedforward = out
+        return out
 
     def _after_physics(self) -> None:
         """Positions of bodies/sites for the final state (mj_step leaves them one step old)."""
@@ -496,15 +678,199 @@ def _sole_ref(pose: PoseLike | SoleReference) -> SoleReference:
         raise InputError(f"a sole pose needs .position and .yaw, got {pose!r}") from exc
 
 
-class FullBodyRunPlant:
-    """A full-body plant behind the run loop's :class:`fapa.sim.plant.Plant` protocol."""
+@dataclass(frozen=True)
+class ClearanceOptions:
+    """Terrain clearance of the swing sole (see :class:`SwingClearance`).
+
+    Attributes:
+        margin: horizontal distance kept from terrain higher than the sole [m].
+        clearance: height above such terrain the sole needs before it moves over it [m].
+        catch_up: the held-back sole rejoins the reference over this many times
+            the time it was held [-] (its pace then peaks at 1 + 1.5 / catch_up
+            times the reference's).
+    """
+
+    margin: float = 0.015
+    clearance: float = 0.005
+    catch_up: float = 5.0
+
+
+def _overlap(
+    c1: np.ndarray, h1: np.ndarray, yaw1: float, c2: np.ndarray, h2: np.ndarray, yaw2: float
+) -> bool:
+    """Whether two rectangles (centre (2,), half sizes (2,), yaw) overlap (separating axes)."""
+    axes = []
+    for yaw in (yaw1, yaw2):
+        c, s = math.cos(yaw), math.sin(yaw)
+        axes.append(np.array([[c, s], [-s, c]]))  # rows: the rectangle's x and y axes
+    d = c2 - c1
+    for k in range(2):
+        for axis in axes[k]:
+            r1 = abs(axes[0][0] @ axis) * h1[0] + abs(axes[0][1] @ axis) * h1[1]
+            r2 = abs(axes[1][0] @ axis) * h2[0] + abs(axes[1][1] @ axis) * h2[1]
+            if abs(d @ axis) > r1 + r2:
+                return False
+    return True
+
+
+class SwingClearance:
+    """Keeps the swing sole from moving into terrain it has not yet risen above.
+
+    The gait generator's swing reference moves the sole horizontally and
+    vertically at the same time, whatever the terrain: lifting off close to
+    the riser of a higher block, the toe strikes the riser before the sole
+    is above it. This filter replays the horizontal part (x, y, yaw) of the
+    reference on a clock of its own, which stops while the sole footprint,
+    grown by ``margin``, would reach terrain higher than the terrain under
+    the sole and less than ``clearance`` below the sole's reference height,
+    and runs up to ``max_rate`` times faster afterwards until it has caught
+    up with the reference. The vertical reference, the landing point and the
+    swing duration are unchanged; on terrain that never blocks the sole the
+    output is the reference itself.
+
+    Args:
+        blocks: terrain blocks (``x, y, lx, ly, z`` [m], optional ``yaw`` [rad]).
+        sole_length: sole rectangle length [m].
+        sole_width: sole rectangle width [m].
+        options: margins and catch-up rates.
+    """
 
     def __init__(
-        self, robot: RobotParams, blocks: Any, plan: Plan, pushes: tuple[Push, ...]
+        self,
+        blocks: Iterable[mjcf.BlockLike],
+        sole_length: float,
+        sole_width: float,
+        options: ClearanceOptions | None = None,
     ) -> None:
-        from fapa.kinematics import SoleReference
-        from fapa.sim.fullbody import FullBodyPlant
+        self.options = options if options is not None else ClearanceOptions()
+        self._blocks = [
+            (
+                np.array([float(b.x), float(b.y)]),
+                0.5 * np.array([float(b.lx), float(b.ly)]),
+                float(getattr(b, "yaw", 0.0)),
+                float(b.z),
+            )
+            for b in blocks
+        ]
+        self._half = 0.5 * np.array([sole_length, sole_width])
+        self._history: list[tuple[np.ndarray, float, np.ndarray, float]] = []
+        self._clock = 0.0
+        self._release: tuple[int, float, float] | None = None
+        self._holding = False
+        self.held_ticks = 0
+        """Ticks the horizontal motion was held, over the filter's life."""
 
+    def height_under(self, xy: np.ndarray, yaw: float, grow: float = 0.0) -> float:
+        """Highest terrain under a sole footprint grown by ``grow`` [m] (−inf if none)."""
+        half = self._half + grow
+        heights = [z for c, h, byaw, z in self._blocks if _overlap(xy, half, yaw, c, h, byaw)]
+        return max(heights) if heights else -math.inf
+
+    def start(self, lift_off: SwingState) -> None:
+        """Begin a swing from the sole reference at lift-off."""
+        self._history = [(lift_off.position[:2].copy(), lift_off.yaw, np.zeros(2), 0.0)]
+        self._clock = 0.0
+        self._release = None
+        self._holding = False
+
+    @property
+    def lag(self) -> float:
+        """How far the filtered sole is behind the reference [control ticks]."""
+        return len(self._history) - 1 - self._clock if self._history else 0.0
+
+    @property
+    def gap(self) -> float:
+        """Horizontal distance between the filtered sole and the reference [m]."""
+        if not self._history:
+            return 0.0
+        return float(np.linalg.norm(self._at(self._clock)[0] - self._history[-1][0]))
+
+    def _at(self, clock: float) -> tuple[np.ndarray, float, np.ndarray, float]:
+        k = min(int(clock), len(self._history) - 1)
+        if k == len(self._history) - 1:
+            return self._history[k]
+        f = clock - k
+        (p0, y0, v0, w0), (p1, y1, v1, w1) = self._history[k], self._history[k + 1]
+        return p0 + f * (p1 - p0), y0 + f * (y1 - y0), v0 + f * (v1 - v0), w0 + f * (w1 - w0)
+
+    def _catch_up(self, now: int) -> tuple[float, float]:
+        """Clock and pace at tick ``now``: a smoothstep takes the lag of the release to 0."""
+        if self._release is None:
+            return float(now), 1.0
+        start, lag, span = self._release
+        u = min(max((now - start) / span, 0.0), 1.0)
+        if u >= 1.0:
+            self._release = None
+            return float(now), 1.0
+        smooth = u * u * (3.0 - 2.0 * u)
+        pace = 1.0 + lag * 6.0 * u * (1.0 - u) / span
+        return now - lag * (1.0 - smooth), pace
+
+    def _blocked(self, clock: float, height: float) -> bool:
+        o = self.options
+        xy, yaw, _, _ = self._at(self._clock)
+        nxy, nyaw, _, _ = self._at(clock)
+        ahead = self.height_under(nxy, nyaw, o.margin)
+        return ahead > self.height_under(xy, yaw) + 1e-4 and ahead > height - o.clearance
+
+    def step(self, ref: SwingState) -> SoleReference:
+        """The sole reference to track this tick, from the gait generator's swing reference."""
+        if not self._history:
+            self.start(ref)
+        self._history.append(
+            (ref.position[:2].copy(), ref.yaw, ref.velocity[:2].copy(), ref.yaw_rate)
+        )
+        now = len(self._history) - 1
+        height = float(ref.position[2])
+        if self._holding and not self._blocked(self._clock + 1.0, height):
+            # free again: rejoin the reference smoothly
+            lag = now - self._clock
+            self._release = (now - 1, lag, max(1.0, self.options.catch_up * lag))
+            self._holding = False
+        if self._holding:
+            clock, pace = self._clock, 0.0
+        else:
+            clock, pace = self._catch_up(now)
+            if self._blocked(clock, height):
+                self._holding, self._release = True, None
+                clock, pace = self._clock, 0.0
+        if self._holding:
+            self.held_ticks += 1
+        self._clock = clock
+        xy, yaw, vxy, wz = self._at(clock)
+        position = np.array([xy[0], xy[1], ref.position[2]])
+        velocity = np.array([pace * vxy[0], pace * vxy[1], ref.velocity[2]])
+        return SoleReference(position, yaw, velocity, pace * wz)
+
+
+class FullBodyRunPlant:
+    """A full-body plant behind the run loop's :class:`fapa.sim.plant.Plant` protocol.
+
+    It turns each :class:`fapa.sim.plant.Command` into a
+    :class:`fapa.kinematics.WholeBodyReference` (the CoM of the tick, the LIP
+    velocity and ZMP at its end, the sole references with the swing sole
+    through :class:`SwingClearance`) and steps :class:`FullBodyPlant`;
+    pushes become forces mass × acceleration on the base.
+
+    Args:
+        robot: a full-body robot.
+        blocks: terrain blocks of the scene.
+        plan: the footstep plan (its first two footsteps are the initial soles).
+        pushes: pushes to apply.
+        options: plant options.
+        clearance: swing clearance options.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        blocks: Any,
+        plan: Plan,
+        pushes: tuple[Push, ...],
+        options: PlantOptions | None = None,
+        clearance: ClearanceOptions | None = None,
+    ) -> None:
+        blocks = list(blocks)
         feet = {f.side: f for f in plan.steps[:2]}
         self.plant = FullBodyPlant(
             robot,
@@ -512,13 +878,16 @@ class FullBodyRunPlant:
             SoleReference(feet["right"].position, feet["right"].theta),
             blocks,
             ground=False,
+            options=options,
         )
         self.mass = self.plant.mass
         for p in pushes:
             self.plant.apply_push((self.mass * p.acceleration).tolist(), p.t, p.duration)
-        self._sole_ref = SoleReference
+        self.clearance = SwingClearance(blocks, robot.foot_length, robot.foot_width, clearance)
         self._mesh_bodies = sorted({m.body for m in self.meshes_raw()})
         self._errors: dict[str, float] = {}
+        self._support = "double"
+        self._last: dict[str, SwingState] = {}
 
     def meshes_raw(self) -> list[Any]:
         from fapa.sim.mjcf import visual_meshes
@@ -555,26 +924,48 @@ class FullBodyRunPlant:
     def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
         return self.plant.measured_com()
 
+    def external_velocity_change(self) -> np.ndarray:
+        """CoM velocity change [m/s] that external forces (pushes) caused over the last tick.
+
+        :meth:`FullBodyPlant.external_impulse` over the mass; for
+        :meth:`fapa.estimator.ComEstimator.update`.
+        """
+        return self.plant.external_impulse() / self.mass
+
     def step(self, command: Command, dt: float) -> None:
-        ref_cls = self._sole_ref
-
-        def sole(s: SwingState) -> Any:
-            return ref_cls(s.position, s.yaw, s.velocity, s.yaw_rate)
-
-        from fapa.kinematics import WholeBodyReference
-
+        feet = {"left": command.left, "right": command.right}
+        swing = {"left": "right", "right": "left"}.get(command.support)
+        if command.support != self._support:
+            if swing is not None:
+                self.clearance.start(self._last.get(swing, feet[swing]))
+            elif self.clearance.gap > 0.005:
+                log.warning(
+                    "the swing sole reference landed %.1f mm short of the gait generator's "
+                    "(terrain clearance)",
+                    1e3 * self.clearance.gap,
+                )
+            self._support = command.support
+        self._last = feet
+        soles = {
+            side: (
+                self.clearance.step(s)
+                if side == swing
+                else SoleReference(s.position, s.yaw, s.velocity, s.yaw_rate)
+            )
+            for side, s in feet.items()
+        }
         ref = WholeBodyReference(
             com=command.com_now.com,
             com_velocity=command.com_reference.com_velocity,
-            left=sole(command.left),
-            right=sole(command.right),
+            left=soles["left"],
+            right=soles["right"],
             support=command.support,  # type: ignore[arg-type]
+            zmp=command.com_reference.zmp,
         )
         sol = self.plant.step(ref, dt)
-        swing = command.support if command.support != "double" else None
         self._errors = {"com": float(np.linalg.norm(sol.com_error))}
         if swing is not None:
-            err = sol.right_error if swing == "left" else sol.left_error
+            err = sol.left_error if swing == "left" else sol.right_error
             self._errors["swing_foot"] = float(np.linalg.norm(err[:3]))
 
     def failure(self) -> str | None:

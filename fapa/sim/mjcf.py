@@ -84,11 +84,15 @@ class ServoGroup:
         joints: regular expression matched against the whole joint name.
         kp: position gain [N m/rad].
         kv: velocity gain [N m s/rad].
+        swing_kp: position gain while the joint's leg swings [N m/rad] (default ``kp``).
+        swing_kv: velocity gain while the joint's leg swings [N m s/rad] (default ``kv``).
     """
 
     joints: str
     kp: float
     kv: float
+    swing_kp: float | None = None
+    swing_kv: float | None = None
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,8 @@ class ModelConfig:
         timestep: physics step [s].
         integrator: MuJoCo integrator name (``euler``, ``implicitfast``...).
         friction: sliding friction coefficient of soles and terrain [-].
+        contact_solref: MuJoCo ``solref`` (time constant [s], damping ratio [-]) of
+            the sole and terrain geoms: how soft the sole contact is.
         sole_length: sole rectangle length along the foot x axis [m].
         sole_width: sole rectangle width along the foot y axis [m].
         sole_center_x: forward offset of the rectangle centre from the sole frame [m].
@@ -122,6 +128,7 @@ class ModelConfig:
     timestep: float
     integrator: str
     friction: float
+    contact_solref: tuple[float, float]
     sole_length: float
     sole_width: float
     sole_center_x: float
@@ -160,12 +167,22 @@ def model_config(robot: RobotParams) -> ModelConfig:
 
     try:
         servos = tuple(
-            ServoGroup(str(s["joints"]), float(s["kp"]), float(s["kv"])) for s in get("servo")
+            ServoGroup(
+                str(s["joints"]),
+                float(s["kp"]),
+                float(s["kv"]),
+                float(s["swing_kp"]) if "swing_kp" in s else None,
+                float(s["swing_kv"]) if "swing_kv" in s else None,
+            )
+            for s in get("servo")
         )
         exclude = tuple((str(a), str(b)) for a, b in table.get("exclude", []))
         posture = tuple((str(k), float(v)) for k, v in table.get("posture", {}).items())
+        solref = tuple(float(v) for v in table.get("contact_solref", (0.02, 1.0)))
     except (KeyError, TypeError, ValueError) as exc:
         raise RobotError(f"{where}: malformed servo/exclude/posture entry ({exc})") from exc
+    if len(solref) != 2 or not solref[0] > 0 or not solref[1] > 0:
+        raise RobotError(f"{where}: contact_solref must be [time constant, damping ratio] > 0")
     integrator = str(table.get("integrator", "implicitfast"))
     if _integrator_enum(integrator) is None:
         raise RobotError(
@@ -181,6 +198,7 @@ def model_config(robot: RobotParams) -> ModelConfig:
         timestep=float(table.get("timestep", 0.002)),
         integrator=integrator,
         friction=float(table.get("friction", 1.0)),
+        contact_solref=(solref[0], solref[1]),
         sole_length=robot.foot_length,
         sole_width=robot.foot_width,
         sole_center_x=float(table.get("sole_center_x", 0.0)),
@@ -311,6 +329,7 @@ def _add_soles(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
             conaffinity=ROBOT_CONTYPE | TERRAIN_CONTYPE,
             group=COLLISION_GROUP,
             friction=[cfg.friction, 0.005, 0.0001],
+            solref=list(cfg.contact_solref),
             rgba=[0.2, 0.2, 0.2, 1.0],
             mass=0.0,
             density=0.0,
@@ -401,6 +420,7 @@ def add_terrain(
     blocks: Iterable[BlockLike],
     friction: float = 1.0,
     ground: bool = True,
+    solref: Sequence[float] = (0.02, 1.0),
 ) -> None:
     """Add the terrain to a spec: an optional ground plane at z = 0 and one box per block.
 
@@ -410,6 +430,7 @@ def add_terrain(
             the box top is at ``z``, its bottom ``TERRAIN_DEPTH`` below ``min(0, z)``.
         friction: sliding friction [-].
         ground: add an infinite plane at z = 0.
+        solref: MuJoCo contact ``solref`` of the terrain (time constant [s], damping ratio).
 
     Raises:
         RobotError: a block with a non-positive size.
@@ -419,6 +440,7 @@ def add_terrain(
         conaffinity=0,
         group=TERRAIN_GROUP,
         friction=[friction, 0.005, 0.0001],
+        solref=[float(v) for v in solref],
     )
     if ground:
         spec.worldbody.add_geom(
@@ -454,7 +476,8 @@ def build_spec(
 ) -> mujoco.MjSpec:
     """Robot and terrain as one spec (see :func:`build_robot_spec`, :func:`add_terrain`)."""
     spec = build_robot_spec(robot, base_position, base_quat)
-    add_terrain(spec, blocks, model_config(robot).friction, ground)
+    cfg = model_config(robot)
+    add_terrain(spec, blocks, cfg.friction, ground, cfg.contact_solref)
     return spec
 
 
