@@ -17,9 +17,12 @@ from fapa.sim.push import PUSH_FORMAT, parse_push
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
-DEFAULT_PUSHES = ("4.5:6:-2,-1,0", "9.5:6:0,1,0")
-"""Pushes of the default run (used when no --push is given and no option
-changes the run from its default)."""
+DEFAULT_SCENE = "stairs"
+DEFAULT_PLANT = "template"
+DEFAULT_ADAPT = "v-fapa"
+DEFAULT_PUSHES = ("4.5:8:-2,-1,0", "8.5:8:0,1,0")
+"""The default run: ``fapa run`` with no option. Every option defaults to it;
+the pushes apply unless ``--push`` or ``--no-push`` is given."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,10 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     r = sub.add_parser("run", help="run one closed-loop simulation")
-    r.add_argument("--scene", default=None, help="shipped scene name or path to a scene .toml")
-    r.add_argument("--plant", default=None, help="template (3D LIP) or a full-body robot (talos)")
+    r.add_argument(
+        "--scene", default=None, help=f"shipped scene or path to a .toml (default {DEFAULT_SCENE})"
+    )
+    r.add_argument(
+        "--plant", default=None, help=f"template or a full-body robot (default {DEFAULT_PLANT})"
+    )
     r.add_argument("--robot", default=None, help="gait parameters to use (default: the plant's)")
-    r.add_argument("--adapt", default=None, help="none | f-fapa | v-fapa")
+    r.add_argument(
+        "--adapt", default=None, help=f"none | f-fapa | v-fapa (default {DEFAULT_ADAPT})"
+    )
     r.add_argument(
         "--fapa-solver", default="default", help="FAPA solver (default, ipopt, bonmin, ...)"
     )
@@ -62,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_push,
         default=None,
         metavar="SPEC",
-        help=f"a push, repeatable: {PUSH_FORMAT}",
+        help=f"a push, repeatable: {PUSH_FORMAT}; default: {' '.join(DEFAULT_PUSHES)}",
     )
     r.add_argument(
         "--no-push", action="store_true", help="no pushes (also none of the default run's)"
@@ -118,11 +127,8 @@ def _summary_line(summary: dict[str, object]) -> str:
 def _cmd_run(args: argparse.Namespace) -> int:
     from fapa.run import RunConfig, run
 
-    default_run = all(
-        v is None for v in (args.scene, args.plant, args.robot, args.adapt, args.duration)
-    )
     pushes = tuple(args.push or ())
-    if not pushes and default_run and not args.no_push:
+    if not pushes:
         pushes = tuple(parse_push(p) for p in DEFAULT_PUSHES)
     if args.no_push:
         pushes = ()
@@ -132,10 +138,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.no_rrd:
         rrd = None
     config = RunConfig(
-        scene=args.scene or "stairs",
-        plant=args.plant or "template",
+        scene=args.scene or DEFAULT_SCENE,
+        plant=args.plant or DEFAULT_PLANT,
         robot=args.robot,
-        adapt=args.adapt or "none",
+        adapt=args.adapt or DEFAULT_ADAPT,
         fapa_solver=args.fapa_solver,
         pushes=pushes,  # type: ignore[arg-type]
         duration=args.duration,

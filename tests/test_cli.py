@@ -74,7 +74,10 @@ def test_a_template_run_writes_a_summary_and_a_recording_with_the_expected_entit
 
 
 def test_an_infeasible_run_still_exits_0_and_says_so(tmp_path):
-    r = _run(["run", "--scene", "empty", "--push", "4.5:15.6:-2,-1,0", "--no-rrd"], tmp_path)
+    r = _run(
+        ["run", "--scene", "empty", "--adapt", "none", "--push", "4.5:15.6:-2,-1,0", "--no-rrd"],
+        tmp_path,
+    )
     assert r.returncode == 0
     assert r.stdout.startswith("infeasible: t=4.5")
 
