@@ -64,7 +64,8 @@ Storage, in the output folder DIR:
   :func:`read_rows`. A run is identified by a stable hash of its case and
   magnitude, so a killed sweep loses at most the runs in flight, and rerunning
   the same command skips what is recorded (bisections resume from the recorded
-  runs) — no duplicated or missing rows.
+  runs) — no duplicated or missing rows. The identity does not include the
+  code: after changing the controller or a plant, use a new folder.
 * ``sweep.json``: the spec and its case ids (what :mod:`fapa.sweep_plots` and
   the summary read); ``summary.md``: the tolerated push per case;
   ``workers.log``: the worker processes' log output (local pool).
