@@ -476,17 +476,30 @@ STAIR = (_Block(0.0, 0.0, 1.0, 1.0, 0.0), _Block(RISER_X + 0.5, 0.0, 1.0, 1.0, 0
 
 
 def _swing(blocks, target, duration=0.6, height=0.05, dt=0.01):
-    """(gait generator swing reference, filtered sole reference) per tick of one swing."""
-    from fapa.sim.fullbody import SwingClearance
-    from fapa.swing import SwingState, swing_step
+    """(swing reference, filtered sole reference) per tick of one swing.
 
-    start = SwingState.at_rest(np.array([0.0, -0.1, 0.0]), 0.0)
+    The reference moves horizontally and vertically at once: a quintic blend
+    q(s) from the lift-off to the target, plus a bump 16 s² (1 − s)² whose apex
+    is ``height`` above the higher end.
+    """
+    from fapa.sim.fullbody import SwingClearance
+    from fapa.swing import SwingState
+
+    p0, p1 = np.array([0.0, -0.1, 0.0]), np.asarray(target, dtype=float)
     clearance = SwingClearance(blocks, 0.21, 0.13)
-    clearance.start(start)
-    ref, out = start, []
+    clearance.start(SwingState.at_rest(p0, 0.0))
+    bump = height + 0.5 * abs(p1[2] - p0[2])
+    out = []
     n = round(duration / dt)
-    for k in range(n):
-        ref = swing_step(ref, 0.0, np.asarray(target), 0.0, height, k * dt, duration, dt)
+    for k in range(1, n + 1):
+        s = k / n
+        q, dq = 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
+        b, db = 16 * s**2 * (1 - s) ** 2, 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
+        pos = p0 + q * (p1 - p0)
+        vel = dq * (p1 - p0) / duration
+        pos[2] += bump * b
+        vel[2] += bump * db / duration
+        ref = SwingState(pos, vel, np.zeros(3), 0.0)
         out.append((ref, clearance.step(ref)))
     return out, clearance
 
