@@ -243,7 +243,11 @@ def _run(
         for k in range(n_ticks):
             t = k * params.dt
             com, vel = plant.measure_com()
-            state, _ = estimator.update(lip, com, vel)
+            # A full-body plant measures the CoM velocity change that external
+            # forces caused over the last tick (momentum balance): it goes to
+            # the estimate in full, so a push reaches the MPC at once.
+            pushed = getattr(plant, "external_velocity_change", None)
+            state, _ = estimator.update(lip, com, vel, pushed() if pushed and k > 0 else None)
             t0 = time.perf_counter()
             problem = mpc.build(state, plan, t)
             split["mpc"] += time.perf_counter() - t0
@@ -311,7 +315,11 @@ def _run(
                 break
             for i, p in enumerate(pushes):
                 if p.overlap(t, t + params.dt) > 0.0:
-                    push_dv[i] += plant.measure_com()[1] - lip.com_velocity
+                    # Measured change over the tick minus the change the LIP
+                    # predicted (on a filtered plant the estimate is not the measurement).
+                    push_dv[i] += (plant.measure_com()[1] - vel) - (
+                        lip.com_velocity - state.com_velocity
+                    )
             if recorder is not None or keep_ticks or on_tick is not None:
                 t2 = time.perf_counter()
                 com_n, vel_n = plant.measure_com()

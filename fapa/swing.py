@@ -6,7 +6,9 @@ is re-planned every tick from the current reference (position, velocity,
 acceleration) to the target with zero end velocity and acceleration, so a
 target moved by FAPA during the swing bends the path without a jump. The
 height follows a smooth bump whose apex is ``swing_height`` above the higher
-end point.
+end point. When the swing changes height, the sole first rises for
+``LIFT_FRACTION`` of the single support, then moves: lifting off close to the
+riser of a higher footstep, the toe would otherwise strike it.
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+LIFT_FRACTION = 0.25
+"""Fraction of a height-changing swing spent rising before moving horizontally [-]."""
 
 
 @dataclass(frozen=True)
@@ -111,6 +116,15 @@ def swing_step(
         dt: tick [s].
     """
     remaining = duration - elapsed
+    s = (elapsed + dt) / max(duration, 1e-9)
+    z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)
+    if abs(float(target[2]) - lift_off_z) > 1e-6 and s <= LIFT_FRACTION:
+        return SwingState(
+            position=np.array([current.position[0], current.position[1], z]),
+            velocity=np.array([0.0, 0.0, vz]),
+            acceleration=np.array([0.0, 0.0, accz]),
+            yaw=current.yaw,
+        )
     pxy, vxy, axy = _quintic_step(
         current.position[:2],
         current.velocity[:2],
@@ -127,8 +141,6 @@ def swing_step(
         remaining,
         dt,
     )
-    s = (elapsed + dt) / max(duration, 1e-9)
-    z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)
     return SwingState(
         position=np.array([pxy[0], pxy[1], z]),
         velocity=np.array([vxy[0], vxy[1], vz]),
