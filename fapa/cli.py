@@ -18,9 +18,9 @@ from fapa.sim.push import PUSH_FORMAT, parse_push
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
 DEFAULT_SCENE = "stairs"
-DEFAULT_PLANT = "template"
+DEFAULT_PLANT = "talos"
 DEFAULT_ADAPT = "v-fapa"
-DEFAULT_PUSHES = ("4.5:8:-2,-1,0", "8.5:8:0,1,0")
+DEFAULT_PUSHES = ("4.5:12:-2,-1,0", "8.5:10:1,-1,0")
 """The default run: ``fapa run`` with no option. Every option defaults to it;
 the pushes apply unless ``--push`` or ``--no-push`` is given."""
 
