@@ -375,6 +375,12 @@ def _run(
         outcome, reason = "error", f"internal error: {type(exc).__name__}: {exc}"
         log.exception("run failed")
     wall = time.perf_counter() - wall0
+    timing = getattr(getattr(plant, "plant", None), "timing", None)
+    if callable(timing) and config.plant != "template":
+        # The full-body plant's own split of its tick: IK and mj_step (+ servos).
+        pt = timing()
+        split["plant.ik"] = pt.ik
+        split["plant.mj_step"] = pt.physics
     starts = plan.start_times
     steps_taken = int(sum(1 for j in range(2, len(plan.steps)) if starts[j] <= t + 1e-9))
     n_done = max(len(solve_ms), 1)
