@@ -17,7 +17,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -442,17 +442,25 @@ class AdaptationLoop:
     candidate's and the margin is comfortable. A failed or timed-out solve never
     stops the run: the last valid plan is kept and the failure counted.
 
+    Each run first asks FAPA for a plan with ``robust_margin`` inside the
+    feasibility region (9), and only when none exists for the paper's
+    ε-margin plan: a plan on the very edge of the region leaves the next
+    ticks no room for the tracking error of a full-body plant, and keeps FAPA
+    running at every tick.
+
     Attributes:
         fapa: the adaptation module.
         horizon: F, the number of footsteps adapted after the current one.
         period: scheduled period in MPC ticks (10 = 10 Hz).
         margin_trigger: feasibility margin [m] below which FAPA runs at once.
+        robust_margin: margin [m] inside (9) asked for first.
     """
 
     fapa: Any
     horizon: int
     period: int = 10
     margin_trigger: float = 1e-3
+    robust_margin: float = 0.0015
     solves: int = 0
     failures: int = 0
     adaptations: int = 0
@@ -483,10 +491,21 @@ class AdaptationLoop:
     def step(self, state: LipState, plan: Plan, candidate: Plan, t: float) -> tuple[Plan, Any]:
         """Run FAPA; the plan to use (overridden when adapted) and the result."""
         self._last_tick = self._tick
-        res = self.fapa.adapt(state, plan, candidate, t)
+        base = self.fapa.params
+        self.fapa.params = replace(base, margin=max(self.robust_margin, base.margin))
+        try:
+            res = self.fapa.adapt(state, plan, candidate, t)
+        finally:
+            self.fapa.params = base
+        solve_time = res.solve_time
+        nlp = int(getattr(res, "solves", 1))
+        if not res.found:
+            res = self.fapa.adapt(state, plan, candidate, t)
+            solve_time += res.solve_time
+            nlp += int(getattr(res, "solves", 1))
         self.solves += 1
-        self.nlp_solves += int(getattr(res, "solves", 1))
-        self.solve_ms.append(res.solve_time * 1e3)
+        self.nlp_solves += nlp
+        self.solve_ms.append(solve_time * 1e3)
         new = plan
         if not res.found:
             self.failures += 1
