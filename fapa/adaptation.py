@@ -61,8 +61,9 @@ The NLP is elastic: the rows of (21) and those of (12)/(14) of each footstep
 have a nonnegative slack weighted by ρ in the cost, so that every solve ends
 at a point instead of a solver failure, and an infeasible adaptation at the
 least violation. A solution is accepted only with the slacks of (12)/(14) at
-zero and those of (21) within ε/2 (a near-zero violation is retried with a
-larger ρ first).
+zero and those of (21) within min(ε/2, 1 µm) (a small violation is retried
+with a larger ρ first). The margin ε is read at every call, so a caller may
+ask for a plan deeper inside the region by changing ``params.margin``.
 
 Solvers (:data:`SOLVERS`). F-FAPA: ``"ipopt"`` (the paper's); ``"sqp"``,
 CasADi ``sqpmethod`` with DAQP and a limited-memory BFGS Hessian,
@@ -135,6 +136,8 @@ _SAME_TOL = 1e-7
 """A component that moved less than this counts as unchanged [m, rad, s]."""
 _GEO_TOL = 1e-7
 """Largest slack of (12)/(14) accepted from a solver [m]."""
+_FEAS_TOL = 1e-6
+"""Largest slack of (21) accepted from a solver [m] (at most ε/2)."""
 _ESCALATE = 2e-3
 """A least violation below this [m] is retried with a larger elastic weight..."""
 _ESCALATE_FACTOR = 100.0
@@ -142,7 +145,9 @@ _ESCALATE_FACTOR = 100.0
 _IPOPT_EXTRA: dict[str, Any] = {"ipopt.mu_init": 1e-3}
 """The start (the current plan) is close to the solution: a small barrier parameter."""
 _RETIGHTEN = 3
-"""Solves with (21) tightened by the exact check's deficit before giving up."""
+"""Solves with (21) tightened by the exact check's deficit before giving up..."""
+_RETIGHTEN_EXTRA = 5e-6
+"""... plus this much [m]."""
 _SQP_HESSIAN: dict[str, Any] = {"hessian_approximation": "limited-memory", "lbfgs_memory": 3}
 """Hessian of the SQP. The exact Lagrangian Hessian is strongly indefinite (the
 bilinear footstep × timing terms of (21) times multipliers up to ρ) and its
@@ -171,10 +176,11 @@ class FapaParams:
         w_b: weight of a patch change, V-FAPA (each changed footstep costs 2 w_b).
         big_m: M of the big-M constraints (17) of the bonmin formulation [m].
         margin: ε, safety margin inside the feasibility interval (21) [m].
-        elastic_weight: ρ, weight of the elastic slacks of (21) [1/m]: the NLP
-            minimizes cost + ρ Σ slack, so that it stays feasible and an
-            infeasible adaptation ends at the least violation instead of a
-            solver failure; a solution is accepted only with zero violation.
+        elastic_weight: ρ, weight of the elastic slacks of (21) and (12)/(14)
+            [1/m]: the NLP minimizes cost + ρ Σ slack, so that an infeasible
+            adaptation ends at its least violation instead of a solver failure;
+            a solution is accepted only with no violation (see the module
+            docstring).
         max_time: wall-time limit of one adaptation [s] (None: no limit). The
             V-FAPA enumeration then returns the best verified plan found so far.
         max_iter: iteration limit of the NLP solvers.
@@ -722,6 +728,9 @@ class Fapa:
         a_prev = plan.anchor(l - 1)
         d = a_prev - origin
         a_loc = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+        # Eq. (9) reads |base − Σ_j Δa_j G_j| ≤ W d/2 per axis (W = Σ w), with the
+        # framed state entering only through base (capture point, ZMP) and the
+        # box held at anchor l − 1 before the transitions of steps l, l+1, ...
         base = cu - (1.0 - k.total) * xz - k.total * a_loc
         later = plan.steps[l + n : l + n + tail]
         durations = np.array([f.duration for f in later])
@@ -1004,7 +1013,6 @@ class Fapa:
             "ipopt.max_iter": self.params.max_iter,
             "ipopt.tol": 1e-8,
             "ipopt.constr_viol_tol": 1e-8,
-            "ipopt.bound_relax_factor": 0.0,
         }
         opts.update(_IPOPT_EXTRA)
         if self.params.max_time is not None:
@@ -1053,7 +1061,6 @@ class Fapa:
             "bonmin.sb": "yes",
             "bonmin.tol": 1e-8,
             "bonmin.constr_viol_tol": 1e-8,
-            "bonmin.bound_relax_factor": 0.0,
         }
         if self.params.max_time is not None:
             opts["bonmin.time_limit"] = float(self.params.max_time)
@@ -1094,13 +1101,18 @@ class Fapa:
         return replace(res, solve_time=time.perf_counter() - t0)
 
     def solve(self, problem: FapaProblem, solver: str | None = None) -> AdaptResult:
-        """Solve one F-FAPA problem (the patches of ``problem``); never raises.
+        """Solve one F-FAPA problem (the patches of ``problem``).
+
+        Never raises on solver failure (``found=False`` with the reason).
 
         Args:
             problem: from :meth:`build` (or :meth:`with_patches`).
             solver: ``"default"``, ``"sqp"`` or ``"ipopt"`` (default: this
                 instance's F-FAPA solver; ``"default"`` for V-FAPA enumeration,
                 ``"ipopt"`` for its ipopt variant).
+
+        Raises:
+            InputError: unknown solver name.
         """
         t0 = time.perf_counter()
         if solver is None:
@@ -1135,17 +1147,21 @@ class Fapa:
                 continue  # the next solver, if any
             if violation > 0.0:
                 which = "(21)" if np.argmax(slack) < 3 else "(12)/(14)"
-                statuses[-1] += f"; infeasible: least violation of {which} {violation:.2e} m"
+                statuses[-1] += (
+                    f"; infeasible: least violation {violation:.2e} m, largest on {which}"
+                )
                 return self._failure(problem, "; ".join(statuses), solves, t0)
-            for _ in range(_RETIGHTEN):
+            for k in range(_RETIGHTEN + 1):
                 steps = self._subplan(problem, x)
                 why, margins = self.check(problem, steps)
                 if not why:
+                    if k:
+                        statuses[-1] += f"; (21) tightened by {np.max(tighten):.1e} m"
                     return self._result(problem, steps, margins, "; ".join(statuses), solves, t0)
-                if margins is None:
-                    break  # not the feasibility margin: no retightening helps
+                if margins is None or k == _RETIGHTEN:
+                    break  # not the feasibility margin (no tightening helps), or given up
                 # The smooth form of (21) was optimistic by this much: tighten.
-                tighten = tighten + np.maximum(-margins, 0.0) + 0.5 * fp.margin
+                tighten = tighten + np.maximum(-margins, 0.0) + _RETIGHTEN_EXTRA
                 x, slack, status, success = self._run(problem, attempt, rho, tighten, x)
                 solves += 1
                 violation = self._violation(slack)
@@ -1208,12 +1224,12 @@ class Fapa:
     def _violation(self, slack: np.ndarray) -> float:
         """The largest elastic slack [m] if it exceeds its tolerance, else 0.
 
-        The slacks of (21) may reach half the margin ε (the exact check then
-        still passes); those of (12)/(14) only the solver's tolerance.
+        The slacks of (21) may reach min(ε/2, 1 µm) (the plan is then still at
+        least ε/2 inside the region); those of (12)/(14) the solver's tolerance.
         """
         feas = float(np.max(slack[:3]))
         geo = float(np.max(slack[3:], initial=0.0))
-        if feas > 0.5 * self.params.margin or geo > _GEO_TOL:
+        if feas > min(0.5 * self.params.margin, _FEAS_TOL) or geo > _GEO_TOL:
             return max(feas, geo)
         return 0.0
 
@@ -1554,14 +1570,15 @@ class Fapa:
         chosen = tuple(options[i][int(np.argmax(bins[i, : len(options[i])]))] for i in range(n - 1))
         assigned = self.with_patches(problem, chosen)
         violation = self._violation(x[nf : nf + n_e])
-        if violation > 0.0:
+        if violation >= _ESCALATE:
             msg = f"{status}; infeasible: least violation {violation:.2e} m"
             return self._failure(assigned, msg, 1, t0)
         steps = self._subplan(assigned, full)
         why, margins = self.check(assigned, steps)
-        if why and margins is not None:
-            # The smooth form of (21) was optimistic: finish with the F-FAPA
-            # solve of that assignment (which tightens (21) as needed).
+        if violation > 0.0 or (why and margins is not None):
+            # Barely infeasible (a multiplier may exceed ρ), or the smooth form
+            # of (21) was optimistic: finish with the F-FAPA solve of that
+            # assignment, which retries with a larger ρ and tightens (21).
             res = self.solve(replace(assigned, x0=full), "ipopt")
             return replace(res, status=f"{status}; {res.status}", solves=res.solves + 1)
         if why:

@@ -237,10 +237,10 @@ def test_fapa_makes_the_next_is_mpc_qp_feasible_whenever_it_reports_success(scen
 
 
 def _reason(status: str) -> str:
-    if "least violation of (21)" in status:
-        return "infeasible: (21) cannot hold within (12)-(20)"
-    if "(12)/(14)" in status:
-        return "infeasible: kinematic/patch"
+    """Bucket of a not-found status: the elastic NLP's least violation of (12)-(21)."""
+    if "infeasible: least violation" in status:
+        where = "(21)" if "largest on (21)" in status else "(12)/(14)"
+        return f"infeasible, least violation largest on {where}"
     return status
 
 
@@ -346,23 +346,24 @@ def test_v_fapa_enumeration_and_bonmin_agree_on_the_assignment_and_the_cost(
     template, scenes, params, solvers
 ):
     rng = np.random.default_rng(11)
-    world, _ = scenes["two-patches"]
-    bonmin = Fapa(template, world, params, "v-fapa", "bonmin")
-    enum = solvers["two-patches"]["v-fapa"]
     agreed = changed = 0
-    for _ in range(26):
-        case = _kicked(rng, "two-patches", scenes, params, vmax=0.3, t_lo=2.5, t_hi=6.5)
-        a = enum.adapt(case.state, case.plan, case.candidate, case.t)
-        b = bonmin.adapt(case.state, case.plan, case.candidate, case.t)
-        assert a.found == b.found, (a.status, b.status)
-        if a.found:
-            assert a.patches == b.patches, (a.status, b.status)
-            assert a.cost == pytest.approx(b.cost, rel=1e-4, abs=1e-8)
-            changed += a.patches != tuple(
-                world.patch_at((f.x, f.y), z=f.z).index
-                for f in case.candidate.steps[a.l + 1 : a.l + len(a.subplan)]
-            )
-        agreed += 1
+    for scene, count in (("two-patches", 24), ("stairs", 12)):
+        world, _ = scenes[scene]
+        bonmin = Fapa(template, world, params, "v-fapa", "bonmin")
+        enum = solvers[scene]["v-fapa"]
+        for _ in range(count):
+            case = _kicked(rng, scene, scenes, params, vmax=0.3, t_lo=2.5, t_hi=6.5)
+            a = enum.adapt(case.state, case.plan, case.candidate, case.t)
+            b = bonmin.adapt(case.state, case.plan, case.candidate, case.t)
+            assert a.found == b.found, (a.status, b.status)
+            if a.found:
+                assert a.patches == b.patches, (a.status, b.status)
+                assert a.cost == pytest.approx(b.cost, rel=1e-4, abs=1e-8)
+                candidate = case.candidate.steps[a.l + 1 : a.l + len(a.subplan)]
+                changed += a.patches != tuple(
+                    world.patch_at((f.x, f.y), z=f.z).index for f in candidate
+                )
+            agreed += 1
     assert agreed >= 20
     assert changed >= 1  # some cases did change patches
 
