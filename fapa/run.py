@@ -182,7 +182,7 @@ def _run(
     params = MpcParams.for_robot(robot)
     mpc = IsMpc(params, backend=config.mpc_backend)
     adaptation = (
-        AdaptationLoop.create(robot, world, params, config.adapt, config.fapa_solver)
+        AdaptationLoop.create(robot, world, params, config.adapt, config.fapa_solver, plan)
         if config.adapt != "none"
         else None
     )
@@ -473,12 +473,23 @@ class AdaptationLoop:
 
     @classmethod
     def create(
-        cls, robot: RobotParams, world: World, params: MpcParams, mode: str, solver: str
+        cls,
+        robot: RobotParams,
+        world: World,
+        params: MpcParams,
+        mode: str,
+        solver: str,
+        plan: Plan,
     ) -> AdaptationLoop:
-        """Build FAPA for a run (raises InputError for an unknown solver)."""
+        """Build FAPA for a run, with every NLP the plan can need built before it starts.
+
+        Raises:
+            InputError: an unknown solver.
+        """
         from fapa.adaptation import Fapa
 
         fapa = Fapa(robot, world, params, mode=mode, solver=solver)
+        fapa.prepare(plan)
         return cls(fapa=fapa, horizon=fapa.params.horizon)
 
     def due(self, tick: int, margin: float) -> bool:
