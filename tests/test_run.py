@@ -75,3 +75,38 @@ def test_duration_stops_the_run_early():
 def test_bad_configurations_are_refused_before_running(config, message):
     with pytest.raises(InputError, match=message):
         run(config)
+
+
+@pytest.mark.parametrize(
+    ("scene", "adapt", "magnitude"),
+    [("empty", "f-fapa", 15.6), ("two-patches", "f-fapa", 7.8), ("two-patches", "v-fapa", 15.6)],
+)
+def test_the_papers_pushes_are_survived_with_fapa_with_no_infeasible_tick(scene, adapt, magnitude):
+    res = run(
+        RunConfig(scene=scene, adapt=adapt, pushes=(parse_push(f"4.5:{magnitude}:-2,-1,0"),)),
+        keep_ticks=True,
+    )
+    s = res.summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["mpc"]["infeasible"] == 0
+    assert s["fapa"]["adaptations"] >= 1
+    assert s["steps_taken"] == s["steps_planned"]
+    if adapt == "v-fapa":
+        # Footstep 5, the first one up (z = 0.06), was moved to the ground patch.
+        assert res.plan.steps[5].z == pytest.approx(0.0)
+        assert res.candidate.steps[5].z == pytest.approx(0.06)
+    else:
+        assert [f.z for f in res.plan.steps] == [f.z for f in res.candidate.steps]
+
+
+def test_the_stairs_with_several_pushes_complete_with_v_fapa():
+    pushes = tuple(parse_push(p) for p in ("4.5:8:-2,-1,0", "8.5:8:0,1,0", "12:6:1,-1,0"))
+    s = run(RunConfig(scene="stairs", adapt="v-fapa", pushes=pushes)).summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["mpc"]["infeasible"] == 0
+    assert all(p["applied"] for p in s["pushes"])
+
+
+def test_without_fapa_the_same_two_patches_push_is_not_survived():
+    s = run(RunConfig(scene="two-patches", pushes=(parse_push("4.5:7.8:-2,-1,0"),))).summary
+    assert s["outcome"] == "infeasible"
