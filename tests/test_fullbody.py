@@ -375,6 +375,24 @@ def test_a_moderate_push_is_recovered_and_reported(talos):
     assert 0.7 * 0.03 < report["dv_measured_along_mps"] < 1.1 * 0.03
 
 
+def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_not_without(talos):
+    from fapa.run import RunConfig, run
+    from fapa.sim.push import make_push
+
+    push = make_push(4.5, 15.6, (-2.0, -1.0, 0.0), 0.01)  # ≈ 14 N·s on 90 kg
+    plain = run(RunConfig(scene="empty", plant="talos", duration=4.8, pushes=(push,))).summary
+    assert plain["outcome"] == "infeasible"
+    s = run(
+        RunConfig(scene="empty", plant="talos", adapt="f-fapa", duration=7.0, pushes=(push,))
+    ).summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["mpc"]["infeasible"] == 0
+    assert s["fapa"]["adaptations"] >= 1
+    (report,) = s["pushes"]
+    assert report["impulse_Ns"] == pytest.approx(talos.mass * 0.156, rel=1e-3)
+    assert 0.8 * 0.156 < report["dv_measured_along_mps"] < 1.1 * 0.156
+
+
 def test_the_plant_measures_a_push_through_the_momentum_balance(talos):
     from fapa.scene import load_scene
     from fapa.sim.fullbody import FullBodyRunPlant
