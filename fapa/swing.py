@@ -6,9 +6,11 @@ is re-planned every tick from the current reference (position, velocity,
 acceleration) to the target with zero end velocity and acceleration, so a
 target moved by FAPA during the swing bends the path without a jump. The
 height follows a smooth bump whose apex is ``swing_height`` above the higher
-end point. When the swing changes height, the sole first rises for
-``LIFT_FRACTION`` of the single support, then moves: lifting off close to the
-riser of a higher footstep, the toe would otherwise strike it.
+end point. When the swing goes up, the sole first rises for ``LIFT_FRACTION``
+of the single support, then moves: lifting off close to the riser of a higher
+footstep, the toe would otherwise strike it. When it goes down, it mirrors
+that: the horizontal motion ends ``LIFT_FRACTION`` before touchdown and the
+sole then descends, so the heel clears the edge it steps down from.
 """
 
 from __future__ import annotations
@@ -118,13 +120,15 @@ def swing_step(
     remaining = duration - elapsed
     s = (elapsed + dt) / max(duration, 1e-9)
     z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)
-    if abs(float(target[2]) - lift_off_z) > 1e-6 and s <= LIFT_FRACTION:
+    if float(target[2]) > lift_off_z + 1e-6 and s <= LIFT_FRACTION:
         return SwingState(
             position=np.array([current.position[0], current.position[1], z]),
             velocity=np.array([0.0, 0.0, vz]),
             acceleration=np.array([0.0, 0.0, accz]),
             yaw=current.yaw,
         )
+    if float(target[2]) < lift_off_z - 1e-6:
+        remaining -= LIFT_FRACTION * duration  # arrive above the target, then descend
     pxy, vxy, axy = _quintic_step(
         current.position[:2],
         current.velocity[:2],

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from fapa.swing import SwingState, swing_step, vertical_profile
 
@@ -33,3 +34,14 @@ def test_a_target_moved_mid_swing_bends_the_path_without_a_jump():
     steps = np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1)
     assert steps.max() < 0.03  # no jump larger than a normal 10 ms advance
     np.testing.assert_allclose(pos[-1], [0.3, 0.2, 0.0], atol=1e-9)
+
+
+def test_stepping_down_the_sole_arrives_above_the_target_before_it_descends():
+    s = SwingState.at_rest(np.array([0.0, 0.1, 0.15]), 0.0)
+    duration, dt = 0.6, 0.01
+    for k in range(round(duration / dt)):
+        s = swing_step(s, 0.15, np.array([0.5, 0.1, 0.10]), 0.0, 0.05, k * dt, duration, dt)
+        if s.position[2] < 0.15:
+            # below the height it left from, it is already over the lower footstep
+            assert s.position[0] == pytest.approx(0.5, abs=1e-9)
+    np.testing.assert_allclose(s.position, [0.5, 0.1, 0.10], atol=1e-9)
