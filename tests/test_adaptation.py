@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import proxsuite
 import pytest
+from helpers import nominal_states
 
 from fapa.adaptation import SOLVERS, AdaptResult, Fapa, FapaParams, transition_weight
 from fapa.errors import InputError, PlanError
@@ -41,18 +42,9 @@ _NOMINAL: dict[str, list[tuple[float, LipState]]] = {}
 
 
 def _nominal(scene: str, plan: Plan, params: MpcParams) -> list[tuple[float, LipState]]:
-    """States of a nominal IS-MPC walk along the scene's plan, every tick."""
+    """States of a nominal IS-MPC walk along the plan, every tick (cached)."""
     if scene not in _NOMINAL:
-        mpc = IsMpc(params)
-        a0 = plan.anchor(0)
-        st = LipState(a0 + [0, 0, params.rest_height], np.zeros(3), a0.copy())
-        out = []
-        for k in range(int(plan.duration / params.dt)):
-            res = mpc.solve(mpc.build(st, plan, k * params.dt))
-            assert res.found
-            out.append((k * params.dt, st))
-            st = st.advanced(params.eta, res.zmp_velocity, params.dt)
-        _NOMINAL[scene] = out
+        _NOMINAL[scene] = nominal_states(plan, params)
     return _NOMINAL[scene]
 
 

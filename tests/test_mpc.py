@@ -1,6 +1,7 @@
 import numpy as np
 import proxsuite
 import pytest
+from helpers import nominal_states
 
 from fapa.mpc import IsMpc, LipState, MpcParams, build_problem, hessian, stability_row
 from fapa.plan import rotation, walk_plan
@@ -28,18 +29,9 @@ _NOMINAL: dict[int, list] = {}
 
 
 def _nominal(plan, params, key):
-    """States of a nominal IS-MPC walk along the plan, every tick."""
+    """States of a nominal IS-MPC walk along the plan, every tick (cached)."""
     if key not in _NOMINAL:
-        mpc = IsMpc(params)
-        a0 = plan.anchor(0)
-        st = LipState(a0 + [0, 0, params.rest_height], np.zeros(3), a0.copy())
-        out = []
-        for k in range(int(plan.duration / params.dt)):
-            res = mpc.solve(mpc.build(st, plan, k * params.dt))
-            assert res.found
-            out.append((k * params.dt, st))
-            st = st.advanced(params.eta, res.zmp_velocity, params.dt)
-        _NOMINAL[key] = out
+        _NOMINAL[key] = nominal_states(plan, params)
     return _NOMINAL[key]
 
 
