@@ -364,9 +364,7 @@ def _run(
                         recorder.log_plan(t + params.dt, plan, _executed(plan, t), adapted_range)
                         recorder.log_timing(t + params.dt, candidate, plan)
                 split["recording"] += time.perf_counter() - t2
-        else:
-            t = n_ticks * params.dt
-        if outcome == "completed" and k == n_ticks - 1:
+        else:  # no break: the run lasted its whole duration
             t = n_ticks * params.dt
     except FapaError as exc:
         outcome, reason = "error", f"{type(exc).__name__}: {exc}"
