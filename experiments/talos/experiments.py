@@ -18,7 +18,7 @@ from fapa.run import RunConfig, RunResult, run
 from fapa.sim.push import make_push
 
 OUT = Path(__file__).resolve().parent
-SCENES = ("empty", "two-patches", "stairs")
+SCENES = ("empty", "two-patches", "stairs", "stairs-up-down")
 MODES = ("none", "f-fapa", "v-fapa")
 PAPER = [
     ("empty", "f-fapa", 15.6),
