@@ -21,8 +21,10 @@ DEFAULT_SCENE = "stairs"
 DEFAULT_PLANT = "talos"
 DEFAULT_ADAPT = "v-fapa"
 DEFAULT_PUSHES = ("4.5:12:-2,-1,0", "8.5:10:1,-1,0")
-"""The default run: ``fapa run`` with no option. Every option defaults to it;
-the pushes apply unless ``--push`` or ``--no-push`` is given."""
+"""The default run: ``fapa run`` with no option. Scene, plant and adaptation
+default to it; its pushes apply only to ``fapa run`` with none of the options
+that choose a run (``--scene``, ``--plant``, ``--robot``, ``--adapt``,
+``--duration``): a run that is asked for gets the pushes it names."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -71,7 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_push,
         default=None,
         metavar="SPEC",
-        help=f"a push, repeatable: {PUSH_FORMAT}; default: {' '.join(DEFAULT_PUSHES)}",
+        help=f"a push, repeatable: {PUSH_FORMAT}; the bare default run has "
+        f"{' '.join(DEFAULT_PUSHES)}",
     )
     r.add_argument(
         "--no-push", action="store_true", help="no pushes (also none of the default run's)"
@@ -127,8 +130,11 @@ def _summary_line(summary: dict[str, object]) -> str:
 def _cmd_run(args: argparse.Namespace) -> int:
     from fapa.run import RunConfig, run
 
+    default_run = all(
+        v is None for v in (args.scene, args.plant, args.robot, args.adapt, args.duration)
+    )
     pushes = tuple(args.push or ())
-    if not pushes:
+    if not pushes and default_run:
         pushes = tuple(parse_push(p) for p in DEFAULT_PUSHES)
     if args.no_push:
         pushes = ()
