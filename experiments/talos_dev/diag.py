@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 import math
 import sys
 from pathlib import Path
@@ -83,7 +84,7 @@ def run(
     width=0.2,
     tds=0.4,
     tss=0.7,
-    out="/tmp/diag.png",
+    out=str(Path(tempfile.gettempdir()) / "diag.png"),
     quiet=False,
     closed=0.0,
     lc=1.0,

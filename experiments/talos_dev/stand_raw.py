@@ -1,5 +1,7 @@
 """Stand with constant servo targets at the walking posture (no IK): does the model hold up?"""
 
+from pathlib import Path
+import tempfile
 import sys
 import time
 
@@ -59,6 +61,6 @@ from render import frame, make_renderer, save_png
 
 r = make_renderer(model)
 save_png(
-    "/tmp/stand.png",
+    str(Path(tempfile.gettempdir()) / "stand.png"),
     [frame(r, data), frame(r, data, azimuth=90, show_collision=True), frame(r, data, azimuth=180)],
 )

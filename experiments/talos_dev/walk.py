@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 import argparse
 import copy
 import dataclasses
@@ -152,7 +153,7 @@ def main() -> None:
         ][:10],
     )
     arr = np.array(log_rows)
-    np.save("/tmp/walk_log.npy", arr)
+    np.save(Path(tempfile.gettempdir()) / "walk_log.npy", arr)
     tm = plant.timing()
     print(
         f"ticks {tm.ticks} ik {tm.ik / tm.ticks * 1e3:.3f} ms physics {tm.physics / tm.ticks * 1e3:.3f} ms "
