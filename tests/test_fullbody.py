@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -12,6 +11,7 @@ from fapa.errors import InputError
 from fapa.kinematics import SoleReference, WholeBodyReference
 from fapa.robot import GRAVITY, load_robot
 from fapa.sim.fullbody import FullBodyPlant
+from fapa.world import Block
 
 WIDTH = 0.2  # distance between the sole centres [m]
 LEFT = SoleReference(np.array([0.0, WIDTH / 2, 0.0]))
@@ -479,18 +479,8 @@ def test_the_load_split_follows_the_zmp_between_the_soles(fresh):
 # --------------------------------------------------------------------------- swing clearance
 
 
-@dataclass(frozen=True)
-class _Block:
-    x: float
-    y: float
-    lx: float
-    ly: float
-    z: float
-    yaw: float = 0.0
-
-
 RISER_X = 0.125  # the step up starts 2 cm in front of the toe (sole 0.21 m long)
-STAIR = (_Block(0.0, 0.0, 1.0, 1.0, 0.0), _Block(RISER_X + 0.5, 0.0, 1.0, 1.0, 0.05))
+STAIR = (Block(0.0, 0.0, 1.0, 1.0, 0.0), Block(RISER_X + 0.5, 0.0, 1.0, 1.0, 0.05))
 
 
 def _swing(blocks, target, duration=0.6, height=0.05, dt=0.01):
@@ -523,7 +513,7 @@ def _swing(blocks, target, duration=0.6, height=0.05, dt=0.01):
 
 
 def test_on_flat_ground_the_swing_reference_passes_unchanged():
-    out, clearance = _swing((_Block(0.0, 0.0, 3.0, 3.0, 0.0),), [0.5, -0.1, 0.0])
+    out, clearance = _swing((Block(0.0, 0.0, 3.0, 3.0, 0.0),), [0.5, -0.1, 0.0])
     for ref, sole in out:
         np.testing.assert_allclose(sole.position, ref.position)
         np.testing.assert_allclose(sole.velocity, ref.velocity)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -13,19 +12,9 @@ import pytest
 from fapa.errors import RobotError
 from fapa.robot import load_robot
 from fapa.sim import mjcf
+from fapa.world import Block
 
-
-@dataclass(frozen=True)
-class _Block:
-    x: float
-    y: float
-    lx: float
-    ly: float
-    z: float
-    yaw: float = 0.0
-
-
-BLOCKS = (_Block(1.0, 0.0, 0.4, 1.0, 0.1), _Block(1.4, 0.0, 0.4, 1.0, 0.2, 0.3))
+BLOCKS = (Block(1.0, 0.0, 0.4, 1.0, 0.1), Block(1.4, 0.0, 0.4, 1.0, 0.2, 0.3))
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +130,7 @@ def test_a_robot_without_model_table_is_rejected():
 
 def test_a_bad_block_is_rejected(talos):
     with pytest.raises(RobotError, match="size"):
-        mjcf.build_model(talos, [_Block(0.0, 0.0, 0.0, 1.0, 0.1)])
+        mjcf.build_model(talos, [Block(0.0, 0.0, 0.0, 1.0, 0.1)])
 
 
 def test_soles_and_terrain_get_the_configured_contact_softness(talos, model):

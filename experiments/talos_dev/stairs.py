@@ -1,7 +1,6 @@
 """Walk up and onto a block: step height from the command line (default 0.05 m)."""
 
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -10,19 +9,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fapa.kinematics import SoleReference
 from fapa.robot import load_robot
 from fapa.sim.fullbody import FullBodyPlant
+from fapa.world import Block
 
 from walkref import ScriptedWalk, Step
-
-
-@dataclass(frozen=True)
-class Block:
-    x: float
-    y: float
-    lx: float
-    ly: float
-    z: float
-    yaw: float = 0.0
-
 
 h = float(sys.argv[1]) if len(sys.argv) > 1 else 0.05
 robot = load_robot("talos")
