@@ -80,6 +80,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-push", action="store_true", help="no pushes (also none of the default run's)"
     )
     r.add_argument("--duration", type=float, default=None, help="stop after S seconds of sim time")
+    r.add_argument(
+        "--sensing",
+        default="ideal",
+        help="full-body sensors: ideal (default: the sensors without noise) | noisy",
+    )
+    r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    r.add_argument(
+        "--stop-on-infeasible",
+        action="store_true",
+        help="end a full-body run at the first infeasible IS-MPC QP (as the template does)",
+    )
     r.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
     r.add_argument("--no-rrd", action="store_true", help="do not write a recording")
     r.add_argument("--summary", type=Path, default=None, help="write the summary JSON here")
@@ -154,6 +165,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rrd=rrd,
         summary=args.summary,
         mpc_backend=args.mpc_solver,
+        sensing=args.sensing,  # checked by run.check_config
+        seed=args.seed,
+        stop_on_infeasible=True if args.stop_on_infeasible else None,
     )
     result = run(config)
     print(_summary_line(result.summary))

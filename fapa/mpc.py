@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -195,6 +195,8 @@ class MpcResult:
         solve_time: wall time of the three solves [s].
         iterations: per-axis proxsuite iterations.
         feasibility: the feasibility region of the problem.
+        relaxed: the QP was infeasible and the solution is the least-violation one
+            (see :meth:`IsMpc.solve`); ``found`` is then False.
     """
 
     found: bool
@@ -204,6 +206,12 @@ class MpcResult:
     solve_time: float
     iterations: tuple[int, ...]
     feasibility: Feasibility
+    relaxed: bool = False
+
+    @property
+    def usable(self) -> bool:
+        """Whether the result carries a ZMP velocity to apply (exact or relaxed)."""
+        return self.found or self.relaxed
 
 
 @dataclass(frozen=True, eq=False)
@@ -308,6 +316,22 @@ def build_problem(
         rhs=rhs,
         feasibility=feas,
     )
+
+
+def relaxed_problem(problem: MpcProblem, row: StabilityRow) -> MpcProblem:
+    """The problem with the stability constraint's right-hand side clipped into (9).
+
+    (8) reads w·X = rhs with the ZMP bounds X^m ≤ X ≤ X^M and w > 0, so the
+    values of w·X that the bounds allow are [w·X^m, w·X^M]; clipping rhs into
+    that interval (1 µm inside) gives the feasible problem closest to the
+    original in the violation of (8).
+    """
+    lo = row.w @ problem.lower
+    hi = row.w @ problem.upper
+    inset = np.minimum(1e-6, 0.25 * (hi - lo))
+    rhs = np.clip(problem.rhs, lo + inset, hi - inset)
+    f = problem.feasibility
+    return replace(problem, rhs=rhs, feasibility=replace(f, value=f.value + (rhs - problem.rhs)))
 
 
 def hessian(params: MpcParams) -> np.ndarray:
@@ -613,12 +637,30 @@ class IsMpc:
             return st.name, iters, None
         return "SOLVED", iters, np.array(qp.results.x)
 
-    def solve(self, problem: MpcProblem) -> MpcResult:
+    def solve(self, problem: MpcProblem, relax: bool = False) -> MpcResult:
         """Solve the three axis QPs of ``problem``; never raises on solver failure.
 
         With the structured backend an axis whose state lies outside the exact
-        feasibility region (9) is reported infeasible without a solve.
+        feasibility region (9) is reported infeasible without a solve. With
+        ``relax``, an infeasible problem is solved again with the stability
+        constraint (8) moved to the nearest value that the ZMP bounds allow
+        (:func:`relaxed_problem`): the least violation of (8) with the ZMP
+        kept inside its bounds, returned with ``relaxed`` set.
         """
+        result = self._solve(problem)
+        if result.found or not relax:
+            return result
+        again = self._solve(relaxed_problem(problem, self.row))
+        return replace(
+            again,
+            found=False,
+            relaxed=again.found,
+            status=result.status,
+            solve_time=result.solve_time + again.solve_time,
+            feasibility=problem.feasibility,
+        )
+
+    def _solve(self, problem: MpcProblem) -> MpcResult:
         t0 = time.perf_counter()
         statuses: list[str] = []
         iters: list[int] = []

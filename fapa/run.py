@@ -32,6 +32,7 @@ from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import load_scene
 from fapa.sim.plant import Command, Plant
 from fapa.sim.push import Push
+from fapa.sim.sensors import SENSINGS, Sensing
 from fapa.sim.template import TemplateRunPlant
 from fapa.swing import SwingState, swing_step
 from fapa.telemetry import SoleFrame, TickRecord
@@ -39,6 +40,8 @@ from fapa.world import World
 
 log = logging.getLogger(__name__)
 
+PUSH_WINDOW = 0.1
+"""Time after a push's end over which its estimated velocity change is summed [s]."""
 OUTCOMES = ("completed", "infeasible", "fell", "error")
 ADAPT_MODES = ("none", "f-fapa", "v-fapa")
 
@@ -59,6 +62,11 @@ class RunConfig:
         rrd: write a rerun recording here.
         summary: write the summary JSON here.
         mpc_backend: IS-MPC QP backend (see :data:`fapa.mpc.BACKENDS`).
+        sensing: ``"noisy"`` or ``"ideal"`` sensors of a full-body plant.
+        seed: seed of the sensor noise.
+        stop_on_infeasible: end the run at the first infeasible IS-MPC QP (the
+            paper's criterion); default: on the template plant only. Otherwise
+            the least-violation solution is applied and physics decides.
     """
 
     scene: str = "empty"
@@ -71,6 +79,16 @@ class RunConfig:
     rrd: Path | None = None
     summary: Path | None = None
     mpc_backend: str = "structured"
+    sensing: Sensing = "ideal"
+    seed: int = 0
+    stop_on_infeasible: bool | None = None
+
+    @property
+    def stops_on_infeasible(self) -> bool:
+        """Whether an infeasible IS-MPC QP ends this run."""
+        if self.stop_on_infeasible is None:
+            return self.plant == "template"
+        return self.stop_on_infeasible
 
 
 @dataclass
@@ -127,6 +145,8 @@ def check_config(config: RunConfig) -> None:
         raise InputError(
             f"unknown adaptation {config.adapt!r}; available: {', '.join(ADAPT_MODES)}"
         )
+    if config.sensing not in SENSINGS:
+        raise InputError(f"unknown sensing {config.sensing!r}; available: {', '.join(SENSINGS)}")
     if config.duration is not None and not (config.duration > 0 and math.isfinite(config.duration)):
         raise InputError(f"duration must be a positive number of seconds, got {config.duration}")
 
@@ -206,11 +226,13 @@ def _run(
     else:
         from fapa.sim.fullbody import FullBodyRunPlant
 
-        fb = FullBodyRunPlant(robot, scene.blocks, plan, config.pushes)
+        fb = FullBodyRunPlant(
+            robot, scene.blocks, plan, config.pushes, sensing=config.sensing, seed=config.seed
+        )
         plant = fb
         com0, _ = fb.measure_com()
         lip = LipState(com0, np.zeros(3), a0.copy())
-        est = robot.extra.get("estimator", {})
+        est = robot.extra.get("observer", {})
         estimator = ComEstimator(
             params.eta,
             float(est.get("gain", 0.05)),
@@ -227,6 +249,9 @@ def _run(
     swing_from_z = 0.0
     solve_ms: list[float] = []
     infeasible = 0
+    first_infeasible: float | None = None
+    worst_margin = math.inf
+    relax = not config.stops_on_infeasible
     outcome, reason = "completed", ""
     t = 0.0
     ticks: list[TickRecord] = []
@@ -243,11 +268,15 @@ def _run(
         for k in range(n_ticks):
             t = k * params.dt
             com, vel = plant.measure_com()
-            # A full-body plant measures the CoM velocity change that external
-            # forces caused over the last tick (momentum balance): it goes to
-            # the estimate in full, so a push reaches the MPC at once.
+            # A full-body plant estimates the CoM velocity change that external
+            # forces caused over the last tick (what its contact forces do not
+            # explain): it goes to the estimate in full, so a push reaches the MPC.
             pushed = getattr(plant, "external_velocity_change", None)
             state, _ = estimator.update(lip, com, vel, pushed() if pushed and k > 0 else None)
+            if config.plant != "template":
+                # the vertical CoM of a position-controlled robot is the kinematic
+                # controller's to track (on the estimate): IS-MPC keeps its own
+                state.com[2], state.com_velocity[2] = lip.com[2], lip.com_velocity[2]
             t0 = time.perf_counter()
             problem = mpc.build(state, plan, t)
             split["mpc"] += time.perf_counter() - t0
@@ -266,11 +295,14 @@ def _run(
                     if recorder is not None:
                         recorder.log_plan(t, plan, _executed(plan, t), adapted_range)
             t0 = time.perf_counter()
-            result = mpc.solve(problem)
+            result = mpc.solve(problem, relax=relax)
             split["mpc"] += time.perf_counter() - t0
             solve_ms.append(result.solve_time * 1e3)
             if not result.found:
                 infeasible += 1
+                first_infeasible = t if first_infeasible is None else first_infeasible
+                worst_margin = min(worst_margin, result.feasibility.margin)
+            if not result.usable:
                 outcome = "infeasible"
                 reason = (
                     f"IS-MPC QP infeasible at t={t:.2f} s (axes {', '.join(result.status)}; "
@@ -313,13 +345,12 @@ def _run(
             if fell:
                 outcome, reason = "fell", f"fell at t={t + params.dt:.2f} s: {fell}"
                 break
+            pushed_dv = plant.pushed_velocity()
             for i, p in enumerate(pushes):
-                if p.overlap(t, t + params.dt) > 0.0:
-                    # Measured change over the tick minus the change the LIP
-                    # predicted (on a filtered plant the estimate is not the measurement).
-                    push_dv[i] += (plant.measure_com()[1] - vel) - (
-                        lip.com_velocity - state.com_velocity
-                    )
+                if p.overlap(t, t + params.dt + PUSH_WINDOW) > 0.0:
+                    # what the plant attributes to external forces, over the push
+                    # and the PUSH_WINDOW after it (an estimator takes a while)
+                    push_dv[i] += pushed_dv
             if recorder is not None or keep_ticks or on_tick is not None:
                 t2 = time.perf_counter()
                 com_n, vel_n = plant.measure_com()
@@ -396,6 +427,8 @@ def _run(
             "backend": config.mpc_backend,
             "solves": len(solve_ms),
             "infeasible": infeasible,
+            "first_infeasible_s": first_infeasible,
+            "worst_margin_m": round(worst_margin, 6) if infeasible else None,
             "fallbacks": mpc.fallbacks,
             "solve_ms": {k2: round(v, 4) for k2, v in _stats(solve_ms).items()},
         },
@@ -555,6 +588,6 @@ def _push_report(push: Push, mass: float, dv: np.ndarray, applied: bool) -> dict
         "force_N": round(force, 4),
         "impulse_Ns": round(force * push.duration, 5),
         "dv_expected_mps": round(push.magnitude * push.duration, 5),
-        "dv_measured_mps": [round(float(c), 5) for c in dv],
-        "dv_measured_along_mps": round(float(dv @ np.asarray(push.direction)), 5),
+        "dv_estimated_mps": [round(float(c), 5) for c in dv],
+        "dv_estimated_along_mps": round(float(dv @ np.asarray(push.direction)), 5),
     }

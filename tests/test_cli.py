@@ -79,7 +79,8 @@ def test_an_infeasible_run_still_exits_0_and_says_so(tmp_path):
         tmp_path,
     )
     assert r.returncode == 0
-    assert r.stdout.startswith("infeasible: t=4.5")
+    assert r.stdout.startswith("fell: ")  # the MPC went infeasible; the physics decided
+    assert "infeasible ticks 0" not in r.stdout
 
 
 @pytest.mark.parametrize(

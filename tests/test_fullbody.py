@@ -227,13 +227,13 @@ def _push(talos, force, duration, start=0.3):
     while plant.time < start + duration + 0.5:
         t = plant.time
         if abs(t - start) < 1e-9:
-            v0 = plant.measured_com()[1]
+            v0 = plant.true_com()[1]
         plant.step(ref, DT)
         if start - 1e-9 <= t < start + duration - 1e-9:
             li, ri = plant.contact_impulse()
             contact += li + ri
         if abs(plant.time - (start + duration)) < 1e-9:
-            v1 = plant.measured_com()[1]
+            v1 = plant.true_com()[1]
     return plant, v1 - v0, contact
 
 
@@ -371,17 +371,22 @@ def test_a_moderate_push_is_recovered_and_reported(talos):
     assert report["force_N"] == pytest.approx(talos.mass * 3.0, rel=1e-3)
     assert report["impulse_Ns"] == pytest.approx(talos.mass * 3.0 * 0.01, rel=1e-3)
     assert report["dv_expected_mps"] == pytest.approx(0.03)
-    # the physics delivers most of A·duration to the CoM (the stance foot takes a little)
-    assert 0.7 * 0.03 < report["dv_measured_along_mps"] < 1.1 * 0.03
+    # the estimator attributes about half of A·duration to the push (the kinematic
+    # correction takes in the rest as the CoM moves): a stated band, not a match
+    assert 0.4 * 0.03 < report["dv_estimated_along_mps"] < 1.1 * 0.03
 
 
-def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_not_without(talos):
+def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_without_it_talos_falls(talos):
     from fapa.run import RunConfig, run
     from fapa.sim.push import make_push
 
     push = make_push(4.5, 15.6, (-2.0, -1.0, 0.0), 0.01)  # ≈ 14 N·s on 90 kg
-    plain = run(RunConfig(scene="empty", plant="talos", duration=4.8, pushes=(push,))).summary
-    assert plain["outcome"] == "infeasible"
+    plain = run(RunConfig(scene="empty", plant="talos", duration=7.0, pushes=(push,))).summary
+    # the MPC goes infeasible, carries on with its least-violation solution, and
+    # the physics ends the run
+    assert plain["outcome"] == "fell", plain["reason"]
+    assert plain["mpc"]["infeasible"] > 0
+    assert plain["mpc"]["first_infeasible_s"] < float(plain["t_end"])
     s = run(
         RunConfig(scene="empty", plant="talos", adapt="f-fapa", duration=7.0, pushes=(push,))
     ).summary
@@ -390,10 +395,10 @@ def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_not_without(talos)
     assert s["fapa"]["adaptations"] >= 1
     (report,) = s["pushes"]
     assert report["impulse_Ns"] == pytest.approx(talos.mass * 0.156, rel=1e-3)
-    assert 0.8 * 0.156 < report["dv_measured_along_mps"] < 1.1 * 0.156
+    assert 0.4 * 0.156 < report["dv_estimated_along_mps"] < 1.1 * 0.156
 
 
-def test_the_plant_measures_a_push_through_the_momentum_balance(talos):
+def test_the_estimator_attributes_a_push_to_external_forces(talos):
     from fapa.scene import load_scene
     from fapa.sim.fullbody import FullBodyRunPlant
     from fapa.sim.push import make_push
@@ -413,8 +418,11 @@ def test_the_plant_measures_a_push_through_the_momentum_balance(talos):
             measured += dv
         else:
             quiet = max(quiet, float(np.abs(dv).max()))
-    np.testing.assert_allclose(measured, [0.1, 0.0, 0.0], atol=2e-3)
-    assert quiet < 5e-4
+    # from the sensors only: most of the push's 0.1 m/s along x, little across, and
+    # standing still alone stays below the push-detection threshold
+    assert 0.05 < measured[0] < 0.11
+    assert abs(measured[1]) < 0.01
+    assert quiet < plant.push_detection
 
 
 # --------------------------------------------------------------------------- servo gains, feed-forward
@@ -429,11 +437,11 @@ def test_the_swinging_leg_gets_its_swing_gains_without_a_torque_jump(fresh):
     plant = fresh
     plant.step(_stand_ref(plant), DT)
     stance = plant.servo_gains()
-    q = plant.data.qpos[plant._act_q]
+    q = plant.readings.q  # the switch is bumpless on what the controller measures
     torque_before = stance[:, 0] * (plant.q_desired[plant._act_q] - q)
     ref = _stand_ref(plant)
     swing_ref = WholeBodyReference(ref.com, ref.com_velocity, ref.left, ref.right, "left")
-    plant._schedule_servos(swing_ref.support)
+    plant._schedule_servos(swing_ref.support, plant.readings.q)
     gains = plant.servo_gains()
     torque_after = gains[:, 0] * (plant.q_desired[plant._act_q] - q)
     np.testing.assert_allclose(torque_after, torque_before, atol=1e-9)
@@ -441,7 +449,7 @@ def test_the_swinging_leg_gets_its_swing_gains_without_a_torque_jump(fresh):
     assert right.sum() == 6 and left.sum() == 6
     assert np.all(gains[right, 0] < stance[right, 0])
     np.testing.assert_allclose(gains[~right], stance[~right])
-    plant._schedule_servos("double")
+    plant._schedule_servos("double", plant.readings.q)
     np.testing.assert_allclose(plant.servo_gains(), stance)
 
 

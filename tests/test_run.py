@@ -53,7 +53,7 @@ def test_a_small_push_is_recovered_and_reported_as_applied():
     (p,) = s["pushes"]
     assert p["applied"]
     assert p["dv_expected_mps"] == pytest.approx(0.02)
-    assert p["dv_measured_along_mps"] == pytest.approx(0.02, rel=0.02)
+    assert p["dv_estimated_along_mps"] == pytest.approx(0.02, rel=0.02)
 
 
 def test_duration_stops_the_run_early():

@@ -74,7 +74,7 @@ def pushes() -> list[str]:
         p = tal["pushes"][0]
         rows.append(
             f"| {scene} | {mode} | {a} m/s² at 4.5 s, (−2, −1, 0) | {tmpl['outcome']} | {tal['outcome']} | "
-            f"{p['impulse_Ns']:.2f} | {p['dv_measured_along_mps']:.3f} / {p['dv_expected_mps']:.3f} |"
+            f"{p['impulse_Ns']:.2f} | {p['dv_estimated_along_mps']:.3f} / {p['dv_expected_mps']:.3f} |"
         )
         print(rows[-1])
     return rows

@@ -35,6 +35,8 @@ import mujoco
 import numpy as np
 
 from fapa.errors import InputError, SolverError
+from fapa.estimation.estimator import StateEstimator, estimator_params
+from fapa.estimation.kinematics import RobotKinematics
 from fapa.kinematics import (
     SoleReference,
     WholeBodyController,
@@ -48,6 +50,7 @@ from fapa.robot import RobotParams
 from fapa.sim import mjcf
 from fapa.sim.plant import Command
 from fapa.sim.push import Push
+from fapa.sim.sensors import Sensing, SensorSuite, sensing_params
 from fapa.swing import SwingState
 from fapa.telemetry import SoleFrame
 
@@ -128,6 +131,22 @@ class _PushState:
 
 
 @dataclass(frozen=True)
+class ServoTargets:
+    """What the controller sends the joint servos for one tick (actuator order).
+
+    Attributes:
+        start: desired joint positions at the start of the tick [rad].
+        velocity: desired joint velocities q̇* [rad/s]; the targets move along them.
+        offset: target offset carrying the damping and feed-forward terms [rad]
+            (kv q̇* / kp + τ_ff / kp).
+    """
+
+    start: np.ndarray
+    velocity: np.ndarray
+    offset: np.ndarray
+
+
+@dataclass(frozen=True)
 class PlantTiming:
     """Wall time spent by the plant since its creation.
 
@@ -168,7 +187,7 @@ class PlantOptions:
     max_tracking_error: float = 0.3
     fall_height: float = 0.6
     fall_tilt: float = 0.8
-    settle_time: float = 0.0
+    settle_time: float = 0.3
     feedforward: bool = True
 
 
@@ -199,11 +218,17 @@ class FullBodyPlant:
         ground: bool = True,
         gains: WholeBodyGains | None = None,
         options: PlantOptions | None = None,
+        sensing: Sensing = "ideal",
+        seed: int = 0,
     ) -> None:
         self.robot = robot
         self.options = options if options is not None else PlantOptions()
         self.model = mjcf.build_model(robot, list(blocks), ground)
         self.data = mujoco.MjData(self.model)
+        params = sensing_params(robot.extra, robot.name)
+        self.sensors = SensorSuite(
+            self.model, params if sensing == "noisy" else params.ideal(), 0.01, seed
+        )
         self.controller = WholeBodyController(self.model, robot, gains)
         self.pinocchio = self.controller.pinocchio
         model = self.model
@@ -247,12 +272,28 @@ class FullBodyPlant:
         self.qdot_desired = np.zeros(model.nv)
         """Desired velocity q̇* of the last tick (nv)."""
         self.data.ctrl[:] = qpos[self._act_q]
+        # the robot stands for settle_time before the run's t = 0
+        self.data.time = -round(self.options.settle_time / 0.01) * 0.01
         mujoco.mj_forward(model, self.data)
-        self._start_time = 0.0
-        if self.options.settle_time > 0:
-            for _ in range(round(self.options.settle_time / model.opt.timestep)):
-                mujoco.mj_step(model, self.data)
-            self._after_physics()
+        self.sensors.sample(self.data)
+        kinematics = RobotKinematics(model, (mjcf.LEFT_SOLE_SITE, mjcf.RIGHT_SOLE_SITE))
+        self.estimator = StateEstimator(
+            kinematics, self.mass, estimator_params(robot.extra, robot.name), 0.01
+        )
+        self.readings = self.sensors.read(self.time)
+        """The sensor readings of the last tick (all the controller sees)."""
+        self.estimate = self.estimator.update(self.readings)
+        """The state estimate of the last tick."""
+        left_ref, right_ref = _sole_ref(left_sole), _sole_ref(right_sole)
+        com0 = self.true_com()[0]  # where the robot was placed: the standing reference
+        stand = WholeBodyReference(
+            com=com0, com_velocity=np.zeros(3), left=left_ref, right=right_ref, support="double"
+        )
+        for _ in range(round(self.options.settle_time / 0.01)):
+            # standing still under the controller until the contacts settle
+            self.step(stand, 0.01)
+        self.data.time = round(self.data.time, 9)
+        self._start_time = self.time
 
     # -- state ---------------------------------------------------------------------
 
@@ -271,9 +312,13 @@ class FullBodyPlant:
         """Total mass [kg]."""
         return self.pinocchio.mass
 
-    def measured_com(self) -> tuple[np.ndarray, np.ndarray]:
-        """Measured CoM position [m] and velocity [m/s] in the world (Pinocchio)."""
+    def true_com(self) -> tuple[np.ndarray, np.ndarray]:
+        """The simulation's CoM position [m] and velocity [m/s] (truth: for scoring only)."""
         return self.pinocchio.com(self.data.qpos, self.data.qvel)
+
+    def measured_com(self) -> tuple[np.ndarray, np.ndarray]:
+        """The estimated CoM position [m] and velocity [m/s] (from the sensors)."""
+        return self.estimate.com.copy(), self.estimate.com_velocity.copy()
 
     def sole_poses(self) -> tuple[SolePose, SolePose]:
         """Measured (left, right) sole poses."""
@@ -345,7 +390,7 @@ class FullBodyPlant:
         to the integration error). It is what a robot measures with its
         ankle force/torque sensors and its CoM velocity estimate.
         """
-        _, v1 = self.measured_com()
+        _, v1 = self.true_com()
         dt = self._tick_dt
         gravity = self.mass * np.asarray(self.model.opt.gravity) * dt
         contact = self._impulse[0] + self._impulse[1]
@@ -443,7 +488,7 @@ class FullBodyPlant:
     # -- stepping ------------------------------------------------------------------
 
     def step(self, ref: WholeBodyReference, dt_control: float = 0.01) -> WholeBodySolution:
-        """Run one control tick: IK at the measured state, then physics for ``dt_control``.
+        """Run one control tick: control on the estimate, physics, then sensing and estimation.
 
         Args:
             ref: whole-body reference of this tick.
@@ -454,8 +499,7 @@ class FullBodyPlant:
             SolverError: the IK failed, or MuJoCo found the state diverging (it would
                 reset the simulation).
         """
-        model, data = self.model, self.data
-        h = model.opt.timestep
+        h = self.model.opt.timestep
         n_sub = round(dt_control / h)
         if n_sub < 1 or abs(n_sub * h - dt_control) > 1e-9:
             raise InputError(
@@ -463,38 +507,13 @@ class FullBodyPlant:
                 f"step {h} s"
             )
         t0 = time.perf_counter()
-        self._schedule_servos(ref.support)
-        _, self._com_velocity_start = self.measured_com()
-        sol = self.controller.solve(data.qpos, ref, dt_control)
+        targets, sol = self.control(ref, dt_control)
         t1 = time.perf_counter()
-        qdot = sol.velocity
-        self.qdot_desired = qdot
-        joints_qdot = qdot[self._act_v]
-        ff = self._kv_over_kp * joints_qdot
-        if self.options.feedforward:
-            # a position servo adds τ_ff when its target is shifted by τ_ff / kp
-            ff = ff + self.feedforward_torques(ref, qdot, dt_control) / self._kp
-        # anti wind-up: the targets stay within a bound of the measured joints
-        q_meas = data.qpos[self._act_q]
-        bound = self.options.max_tracking_error
-        q_start = np.clip(self.q_desired[self._act_q], q_meas - bound, q_meas + bound)
-        self._impulse[:] = 0.0
-        self._tick_dt = n_sub * h
-        for i in range(n_sub):
-            # the servo targets move along q̇* through the control period
-            data.ctrl[:] = q_start + ((i + 1) * h) * joints_qdot + ff
-            if self._pushes:
-                data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
-            mujoco.mj_step(model, data)
-            # the contact forces left in data are those that acted over this step
-            mujoco.mj_rnePostConstraint(model, data)
-            self._impulse += h * data.cfrc_ext[self._sole_bodies, 3:]
-        self._check_warnings()
-        self.q_desired[self._free_q] = data.qpos[self._free_q]
-        self.q_desired[self._act_q] = q_start + dt_control * joints_qdot
-        data.xfrc_applied[self._base, :3] = 0.0
+        self._actuate(targets, n_sub)
         t2 = time.perf_counter()
         self._after_physics()
+        self.readings = self.sensors.read(self.time)
+        self.estimate = self.estimator.update(self.readings)
         t3 = time.perf_counter()
         self._ik_time += t1 - t0
         self._physics_time += t2 - t1
@@ -502,6 +521,50 @@ class FullBodyPlant:
         self._ticks += 1
         self.last_solution = sol
         return sol
+
+    def control(
+        self, ref: WholeBodyReference, dt_control: float
+    ) -> tuple[ServoTargets, WholeBodySolution]:
+        """The servo targets of one tick, from the sensor readings and the estimate only.
+
+        The whole-body IK at the estimated configuration gives q̇*; the
+        inverse-dynamics feed-forward is evaluated there too; the servo
+        targets start from the last desired joints, held within
+        ``max_tracking_error`` of the encoders (anti wind-up).
+        """
+        est, enc = self.estimate, self.readings.q
+        self._schedule_servos(ref.support, enc)
+        sol = self.controller.solve(est.qpos, ref, dt_control)
+        qdot = sol.velocity
+        self.qdot_desired = qdot
+        joints_qdot = qdot[self._act_v]
+        ff = self._kv_over_kp * joints_qdot
+        if self.options.feedforward:
+            # a position servo adds τ_ff when its target is shifted by τ_ff / kp
+            ff = ff + self.feedforward_torques(ref, est.qpos, qdot, dt_control) / self._kp
+        bound = self.options.max_tracking_error
+        q_start = np.clip(self.q_desired[self._act_q], enc - bound, enc + bound)
+        self.q_desired[self._act_q] = q_start + dt_control * joints_qdot
+        return ServoTargets(q_start, joints_qdot, ff), sol
+
+    def _actuate(self, targets: ServoTargets, n_sub: int) -> None:
+        """Physics for ``n_sub`` steps, the targets moving along q̇*; pushes act on the base."""
+        model, data = self.model, self.data
+        h = model.opt.timestep
+        self._impulse[:] = 0.0
+        self._tick_dt = n_sub * h
+        _, self._com_velocity_start = self.true_com()
+        for i in range(n_sub):
+            data.ctrl[:] = targets.start + ((i + 1) * h) * targets.velocity + targets.offset
+            if self._pushes:
+                data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
+            mujoco.mj_step(model, data)
+            self.sensors.sample(data)
+            # the contact forces left in data are those that acted over this step
+            mujoco.mj_rnePostConstraint(model, data)
+            self._impulse += h * data.cfrc_ext[self._sole_bodies, 3:]
+        self._check_warnings()
+        data.xfrc_applied[self._base, :3] = 0.0
 
     # -- servo gains by support ------------------------------------------------------
 
@@ -538,7 +601,7 @@ class FullBodyPlant:
         """Current (kp [N m/rad], kv [N m s/rad]) of every actuator, shape (nu, 2)."""
         return np.stack([self.model.actuator_gainprm[:, 0], -self.model.actuator_biasprm[:, 2]], 1)
 
-    def _schedule_servos(self, support: str) -> None:
+    def _schedule_servos(self, support: str, encoders: np.ndarray) -> None:
         """Swing gains on the swinging leg, stance gains elsewhere; the servo torque stays put.
 
         When a leg's gains change, its targets are moved so that kp (q_d − q) is
@@ -553,7 +616,7 @@ class FullBodyPlant:
             gains[mask] = self._gains_swing[mask]
         model = self.model
         kp_old = model.actuator_gainprm[:, 0].copy()
-        q = self.data.qpos[self._act_q]
+        q = encoders
         qd = self.q_desired[self._act_q]
         self.q_desired[self._act_q] = q + kp_old / gains[:, 0] * (qd - q)
         model.actuator_gainprm[:, 0] = gains[:, 0]
@@ -605,7 +668,7 @@ class FullBodyPlant:
         return alpha, 1.0 - alpha
 
     def feedforward_torques(
-        self, ref: WholeBodyReference, qdot: np.ndarray, dt: float
+        self, ref: WholeBodyReference, qpos: np.ndarray, qdot: np.ndarray, dt: float
     ) -> np.ndarray:
         """Joint torques [N m] (actuator order) realising the desired motion with the soles loaded.
 
@@ -627,7 +690,7 @@ class FullBodyPlant:
         import pinocchio as pin
 
         pc, pm, pd = self.pinocchio, self.pinocchio.model, self._pin_data
-        q, v = pc.to_pinocchio(self.data.qpos, qdot)
+        q, v = pc.to_pinocchio(qpos, qdot)
         prev = self._v_desired_prev
         a = np.zeros(pm.nv) if prev is None else (v - prev) / dt
         self._v_desired_prev = v
@@ -869,6 +932,8 @@ class FullBodyRunPlant:
         pushes: tuple[Push, ...],
         options: PlantOptions | None = None,
         clearance: ClearanceOptions | None = None,
+        sensing: Sensing = "ideal",
+        seed: int = 0,
     ) -> None:
         blocks = list(blocks)
         feet = {f.side: f for f in plan.steps[:2]}
@@ -879,12 +944,16 @@ class FullBodyRunPlant:
             blocks,
             ground=False,
             options=options,
+            sensing=sensing,
+            seed=seed,
         )
         self.mass = self.plant.mass
         for p in pushes:
             self.plant.apply_push((self.mass * p.acceleration).tolist(), p.t, p.duration)
         self.clearance = SwingClearance(blocks, robot.foot_length, robot.foot_width, clearance)
         self._mesh_bodies = sorted({m.body for m in self.meshes_raw()})
+        self.push_detection = 0.02
+        """Horizontal unexplained CoM velocity change per tick taken as a push [m/s]."""
         self._errors: dict[str, float] = {}
         self._support = "double"
         self._last: dict[str, SwingState] = {}
@@ -925,12 +994,20 @@ class FullBodyRunPlant:
         return self.plant.measured_com()
 
     def external_velocity_change(self) -> np.ndarray:
-        """CoM velocity change [m/s] that external forces (pushes) caused over the last tick.
+        """Estimated CoM velocity change [m/s] that external forces caused over the last tick.
 
-        :meth:`FullBodyPlant.external_impulse` over the mass; for
-        :meth:`fapa.estimator.ComEstimator.update`.
+        What the estimator's CoM velocity changed by beyond what the measured
+        contact forces and gravity explain (:class:`fapa.estimation.estimator.StateEstimator`),
+        horizontal, when it exceeds ``push_detection`` (a push; walking alone stays below
+        it), else zero.
         """
-        return self.plant.external_impulse() / self.mass
+        dv = self.plant.estimator.last_unexplained.copy()
+        dv[2] = 0.0
+        return dv if float(np.linalg.norm(dv)) > self.push_detection else np.zeros(3)
+
+    def pushed_velocity(self) -> np.ndarray:
+        """The estimator's CoM velocity change of the last tick beyond contacts and gravity."""
+        return self.plant.estimator.last_unexplained.copy()
 
     def step(self, command: Command, dt: float) -> None:
         feet = {"left": command.left, "right": command.right}

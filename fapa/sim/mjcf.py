@@ -39,6 +39,7 @@ import numpy as np
 
 from fapa.errors import RobotError
 from fapa.robot import RobotParams
+from fapa.sim import sensors
 
 log = logging.getLogger(__name__)
 
@@ -403,6 +404,7 @@ def build_robot_spec(
     _add_soles(spec, cfg)
     _add_servos(spec, cfg)
     _add_excludes(spec, cfg)
+    sensors.add_sensors(spec, cfg.base_body, (cfg.left_sole_body, cfg.right_sole_body))
     spec.worldbody.add_light(
         name="sun",
         pos=[0.0, 0.0, 4.0],

@@ -40,6 +40,9 @@ class Plant(Protocol):
     def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured CoM position and velocity (3,), (3,) [m], [m/s]."""
 
+    def pushed_velocity(self) -> np.ndarray:
+        """CoM velocity change (3,) [m/s] of the last tick attributed to external forces."""
+
     def step(self, command: Command, dt: float) -> None:
         """Advance the plant by dt [s]."""
 

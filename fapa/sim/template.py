@@ -68,12 +68,22 @@ class TemplateRunPlant:
     def __init__(self, eta: float, state: LipState, pushes: tuple[Push, ...]) -> None:
         self.plant = TemplatePlant(eta, state, pushes)
         self.mass = 1.0
+        self._last_dt = 0.0
 
     def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
         s = self.plant.state
         return s.com.copy(), s.com_velocity.copy()
 
+    def pushed_velocity(self) -> np.ndarray:
+        """The pushes' exact velocity change over the last tick [m/s] (A × overlap)."""
+        p = self.plant
+        dt = self._last_dt
+        return sum(
+            (push.acceleration * push.overlap(p.t - dt, p.t) for push in p.pushes), np.zeros(3)
+        )
+
     def step(self, command: Command, dt: float) -> None:
+        self._last_dt = dt
         p = self.plant
         if not any(push.overlap(p.t, p.t + dt) > 0.0 for push in p.pushes):
             # Unpushed, the plant is the model the gait generator just integrated

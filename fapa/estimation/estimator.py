@@ -1,0 +1,293 @@
+"""The robot's state from its sensors: base pose and twist, CoM position and velocity, contacts.
+
+Kinematic-inertial estimation in the manner of SEROW and Pronto, reduced to
+linear filters by taking the orientation from the IMU:
+
+1. contacts: the ankle F/T normal force with hysteresis (:class:`ContactDetector`);
+2. orientation: the IMU's filtered orientation, its yaw drift removed by a
+   slow fusion with the localization yaw;
+3. base translation: a Kalman filter (position, velocity) driven by the
+   accelerometer and corrected by leg odometry — every sole in contact is
+   anchored where it touched down, so base = anchor − (sole − base) from the
+   encoders, and base velocity = −(sole velocity relative to the base);
+   localization, delayed, corrects the odometry frame's drift slowly (the
+   offset between the odometry and the world);
+4. CoM: a Kalman filter (position, velocity, unknown acceleration) driven by
+   the measured contact forces (m c̈ = Σ f_contact + m g + f_ext, with
+   f_ext / m the unknown acceleration, as SEROW's CoM estimator) and
+   corrected by the CoM of the kinematic model at the estimated base.
+
+Nothing here reads the simulation: the input is :class:`SensorReadings`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from fapa.errors import RobotError
+from fapa.estimation.contact import ContactDetector
+from fapa.estimation.filters import AxisKalman, constant_acceleration, with_disturbance
+from fapa.estimation.kinematics import RobotKinematics
+from fapa.robot import GRAVITY
+from fapa.sim.sensors import SensorReadings
+
+_G = np.array([0.0, 0.0, -GRAVITY])
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Noise and time constants of the estimator (``[estimator]`` of ``robot.toml``).
+
+    Attributes:
+        contact_on: share of the robot's weight on a sole that starts a contact [-].
+        contact_off: share below which the contact ends [-].
+        base_accel_noise: accelerometer noise driving the base filter [m/s²].
+        odometry_position_noise: leg-odometry base position noise [m].
+        odometry_velocity_noise: leg-odometry base velocity noise [m/s].
+        localization_time: time constant of the odometry-drift correction [s].
+        com_accel_noise: noise of the contact-force acceleration of the CoM [m/s²].
+        com_disturbance_walk: random walk of the unknown CoM acceleration [m/s²/√s].
+        com_position_noise: kinematic CoM position noise [m].
+        com_velocity_noise: kinematic CoM velocity noise [m/s].
+    """
+
+    contact_on: float = 0.15
+    contact_off: float = 0.05
+    base_accel_noise: float = 0.5
+    odometry_position_noise: float = 0.002
+    odometry_velocity_noise: float = 0.02
+    localization_time: float = 1.0
+    com_accel_noise: float = 0.2
+    com_disturbance_walk: float = 20.0
+    com_position_noise: float = 0.002
+    com_velocity_noise: float = 0.05
+
+    @classmethod
+    def from_table(cls, table: dict[str, Any], where: str) -> EstimatorParams:
+        """Parse ``[estimator]`` (every field optional, positive and finite).
+
+        Raises:
+            RobotError: an unknown field or a bad value.
+        """
+        names = [f.name for f in fields(cls)]
+        values = {}
+        for key, raw in table.items():
+            if key not in names:
+                raise RobotError(f"{where}: unknown field {key!r}; known: {', '.join(names)}")
+            try:
+                v = float(raw)
+            except (TypeError, ValueError) as exc:
+                raise RobotError(f"{where}.{key}: expected a number, got {raw!r}") from exc
+            if not (math.isfinite(v) and v > 0.0):
+                raise RobotError(f"{where}.{key}: expected a finite number > 0, got {raw!r}")
+            values[key] = v
+        params = cls(**values)
+        if not params.contact_off < params.contact_on < 1.0:
+            raise RobotError(f"{where}: need contact_off < contact_on < 1")
+        return params
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The estimated state of the robot at one tick (world frame, SI units).
+
+    Attributes:
+        t: time [s].
+        qpos: estimated configuration (MuJoCo layout): base pose and encoders.
+        qvel: estimated velocity (MuJoCo layout).
+        com: CoM position [m], (3,).
+        com_velocity: CoM velocity [m/s], (3,).
+        disturbance: unknown CoM acceleration, f_ext / m [m/s²], (3,).
+        contacts: (left, right) soles in contact.
+        contact_force: total measured contact force in the world [N], (3,).
+    """
+
+    t: float
+    qpos: np.ndarray
+    qvel: np.ndarray
+    com: np.ndarray
+    com_velocity: np.ndarray
+    disturbance: np.ndarray
+    contacts: tuple[bool, bool]
+    contact_force: np.ndarray
+
+
+def _quat_yaw(q: np.ndarray) -> float:
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class StateEstimator:
+    """Base and CoM state from the sensors (see the module docstring).
+
+    Args:
+        kinematics: the robot model at the encoders.
+        mass: robot mass [kg].
+        params: noise and time constants.
+        dt: estimator period [s] (the control period).
+    """
+
+    def __init__(
+        self, kinematics: RobotKinematics, mass: float, params: EstimatorParams, dt: float
+    ) -> None:
+        self.kin = kinematics
+        self.mass = mass
+        self.params = params
+        self.dt = dt
+        p = params
+        weight = mass * GRAVITY
+        self.contact = ContactDetector(p.contact_on * weight, p.contact_off * weight)
+        self.touchdowns = [0, 0]
+        """Touchdowns counted per sole (left, right) since the start."""
+        F, Q = constant_acceleration(dt, p.base_accel_noise)
+        self._base = AxisKalman(F, Q, np.diag([1e-6, 1e-4]))
+        F, Q = with_disturbance(dt, p.com_accel_noise, p.com_disturbance_walk)
+        self._com = AxisKalman(F, Q, np.diag([1e-6, 1e-4, 1.0]))
+        self._anchors: list[np.ndarray | None] = [None, None]
+        self._offset = np.zeros(3)
+        self._yaw_offset = 0.0
+        self._history: deque[tuple[float, np.ndarray, float]] = deque(maxlen=64)
+        self._started = False
+        self.unexplained_velocity = np.zeros(3)
+        """Σ over ticks of the CoM velocity change not explained by contacts and gravity [m/s]."""
+
+    # -- pieces ----------------------------------------------------------------
+
+    def _orientation(self, quat: np.ndarray) -> np.ndarray:
+        """IMU orientation with its estimated yaw offset removed (w, x, y, z)."""
+        half = 0.5 * self._yaw_offset
+        dz = np.array([math.cos(half), 0.0, 0.0, math.sin(half)])
+        out = np.empty(4)
+        mujoco.mju_mulQuat(out, dz, quat)
+        return out
+
+    def _start(self, r: SensorReadings, soles: np.ndarray) -> None:
+        loc = r.localization
+        if loc is None:
+            raise RobotError("the estimator needs a localization sample to start")
+        self._yaw_offset = _wrap(_quat_yaw(loc.quaternion) - _quat_yaw(r.orientation))
+        self._base.x[0] = loc.position
+        self._anchors = [loc.position + soles[0], loc.position + soles[1]]
+        self._started = True
+
+    def _odometry(self, soles: np.ndarray, vels: np.ndarray, weights: np.ndarray) -> None:
+        """Correct the base filter with the position and velocity of the anchored soles."""
+        p = self.params
+        total = float(weights.sum())
+        if total <= 0.0:
+            return
+        pos = sum(
+            w * (a - s) for w, a, s in zip(weights, self._anchors, soles, strict=True) if w > 0
+        )
+        vel = -sum(w * v for w, v in zip(weights, vels, strict=True) if w > 0)
+        self._base.update(0, pos / total, p.odometry_position_noise**2)
+        self._base.update(1, vel / total, p.odometry_velocity_noise**2)
+
+    def _localize(self, r: SensorReadings) -> None:
+        """Pull the odometry frame toward the delayed localization, with time constant τ."""
+        loc = r.localization
+        if loc is None or not self._history:
+            return
+        _, pos, yaw = min(self._history, key=lambda h: abs(h[0] - loc.stamp))
+        gain = min(1.0, self.dt / self.params.localization_time)
+        self._offset += gain * (loc.position - (pos + self._offset))
+        yaw_err = _wrap(_quat_yaw(loc.quaternion) - yaw)
+        self._yaw_offset = _wrap(self._yaw_offset + gain * yaw_err)
+
+    # -- update ----------------------------------------------------------------
+
+    def update(self, r: SensorReadings) -> Estimate:
+        """The estimate after the readings of one tick."""
+        normal = r.wrenches[:, 2]
+        was = tuple(self.contact.state)
+        if not self._started:
+            # the robot starts standing on both soles, at rest
+            self._start(
+                r, self.kin.evaluate(self._orientation(r.orientation), r.q, r.gyro, r.dq).soles
+            )
+            contacts = (True, True)
+        else:
+            contacts = self.contact.update(normal)
+        quat = self._orientation(r.orientation)
+        body = self.kin.evaluate(quat, r.q, r.gyro, r.dq)
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, quat)
+        acc_world = rot.reshape(3, 3) @ r.accelerometer + _G
+        dt = self.dt
+        if self._ticks > 0:
+            self._base.predict(np.vstack([0.5 * dt * dt * acc_world, dt * acc_world]))
+        for i in range(2):
+            if contacts[i] and not was[i]:
+                self.touchdowns[i] += 1
+                self._anchors[i] = self._base.x[0] + body.soles[i]
+            elif not contacts[i]:
+                self._anchors[i] = None
+        weights = np.array([max(normal[i], 0.0) if contacts[i] else 0.0 for i in range(2)])
+        self._odometry(body.soles, body.sole_velocities, weights)
+        self._history.append((r.t, self._base.x[0].copy(), _quat_yaw(quat)))
+        self._localize(r)
+        base_pos = self._base.x[0] + self._offset
+        base_vel = self._base.x[1].copy()
+        force = sum(body.sole_rotations[i] @ r.wrenches[i, :3] for i in range(2))
+        return self._com_update(r, body, quat, base_pos, base_vel, np.asarray(force), contacts)
+
+    def _com_update(
+        self,
+        r: SensorReadings,
+        body: Any,
+        quat: np.ndarray,
+        base_pos: np.ndarray,
+        base_vel: np.ndarray,
+        force: np.ndarray,
+        contacts: tuple[bool, bool],
+    ) -> Estimate:
+        p, dt, com = self.params, self.dt, self._com
+        c_kin = base_pos + body.com
+        v_kin = base_vel + body.com_velocity
+        if not self._com_started:
+            com.x[0], com.x[1] = c_kin, v_kin
+            self._com_started = True
+        u = force / self.mass + _G
+        v_before = com.x[1].copy()
+        if self._ticks > 0:
+            com.predict(np.vstack([0.5 * dt * dt * u, dt * u, np.zeros(3)]))
+        else:
+            u = np.zeros(3)
+        self._ticks += 1
+        com.update(0, c_kin, p.com_position_noise**2)
+        com.update(1, v_kin, p.com_velocity_noise**2)
+        self.last_unexplained = com.x[1] - v_before - dt * u
+        self.unexplained_velocity += self.last_unexplained
+        return Estimate(
+            t=r.t,
+            qpos=self.kin.configuration(base_pos, quat, r.q),
+            qvel=self.kin.velocity(base_vel, r.gyro, r.dq),
+            com=com.x[0].copy(),
+            com_velocity=com.x[1].copy(),
+            disturbance=com.x[2].copy(),
+            contacts=contacts,
+            contact_force=force,
+        )
+
+    _com_started = False
+    _ticks = 0
+    last_unexplained = np.zeros(3)
+    """CoM velocity change of the last tick not explained by contacts and gravity [m/s]."""
+
+
+def estimator_params(robot_extra: dict[str, Any], robot_name: str) -> EstimatorParams:
+    """The estimator parameters of a robot from its ``robot.toml`` (defaults where absent)."""
+    table = robot_extra.get("estimator", {})
+    if not isinstance(table, dict):
+        raise RobotError(f"robots/{robot_name}/robot.toml [estimator] must be a table")
+    return EstimatorParams.from_table(table, f"robots/{robot_name}/robot.toml [estimator]")

@@ -1,0 +1,99 @@
+"""The robot's own model evaluated at measured joints: soles and CoM relative to the base.
+
+The estimator knows the robot's kinematic and inertial model (the MuJoCo
+model the robot is built from) and evaluates it on a private ``MjData`` at the
+encoder readings, the estimated base orientation and the gyro; the base
+translation is left at zero, so every quantity is relative to the base in
+world-aligned axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BodyKinematics:
+    """Soles and CoM relative to the base, world-aligned axes.
+
+    Attributes:
+        soles: (2, 3) sole positions minus the base position (left, right) [m].
+        sole_velocities: (2, 3) sole velocities if the base did not translate [m/s].
+        sole_rotations: (2, 3, 3) sole rotation matrices in the world.
+        com: CoM minus the base position [m], (3,).
+        com_velocity: CoM velocity if the base did not translate [m/s], (3,).
+    """
+
+    soles: np.ndarray
+    sole_velocities: np.ndarray
+    sole_rotations: np.ndarray
+    com: np.ndarray
+    com_velocity: np.ndarray
+
+
+class RobotKinematics:
+    """Evaluates the robot model at measured joints.
+
+    Args:
+        model: the robot's MuJoCo model (its own copy of the robot description).
+        sole_sites: names of the (left, right) sole sites.
+    """
+
+    def __init__(self, model: mujoco.MjModel, sole_sites: tuple[str, str]) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
+        self._fq = int(model.jnt_qposadr[free])
+        self._fv = int(model.jnt_dofadr[free])
+        self.joint_q = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+        """qpos addresses of the actuated joints (the encoders' order)."""
+        self.joint_v = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+        """qvel addresses of the actuated joints."""
+        self._sites = [model.site(s).id for s in sole_sites]
+        self._base = int(model.jnt_bodyid[free])
+        self._jacp = np.zeros((3, model.nv))
+
+    def configuration(self, position: np.ndarray, quat: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """A full qpos from a base pose (position [m], quaternion w, x, y, z) and joints [rad]."""
+        qpos = self.model.qpos0.copy()
+        qpos[self._fq : self._fq + 3] = position
+        qpos[self._fq + 3 : self._fq + 7] = quat
+        qpos[self.joint_q] = q
+        return qpos
+
+    def velocity(self, linear: np.ndarray, angular: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """A full qvel: base linear (world) [m/s], angular (base frame) [rad/s], joints [rad/s]."""
+        qvel = np.zeros(self.model.nv)
+        qvel[self._fv : self._fv + 3] = linear
+        qvel[self._fv + 3 : self._fv + 6] = angular
+        qvel[self.joint_v] = dq
+        return qvel
+
+    def evaluate(
+        self, quat: np.ndarray, q: np.ndarray, gyro: np.ndarray, dq: np.ndarray
+    ) -> BodyKinematics:
+        """Soles and CoM relative to the base at orientation ``quat`` and joints ``q``, ``dq``."""
+        model, data = self.model, self.data
+        data.qpos[:] = self.configuration(np.zeros(3), quat, q)
+        qvel = self.velocity(np.zeros(3), gyro, dq)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        soles = np.empty((2, 3))
+        vels = np.empty((2, 3))
+        rots = np.empty((2, 3, 3))
+        for i, site in enumerate(self._sites):
+            mujoco.mj_jacSite(model, data, self._jacp, None, site)
+            soles[i] = data.site_xpos[site]
+            vels[i] = self._jacp @ qvel
+            rots[i] = data.site_xmat[site].reshape(3, 3)
+        mujoco.mj_jacSubtreeCom(model, data, self._jacp, self._base)
+        return BodyKinematics(
+            soles=soles,
+            sole_velocities=vels,
+            sole_rotations=rots,
+            com=data.subtree_com[self._base].copy(),
+            com_velocity=self._jacp @ qvel,
+        )
