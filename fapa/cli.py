@@ -180,7 +180,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         f"table: {args.out / 'summary.md'}"
     )
     if args.plot:
-        from fapa.sweep_plots import plot_sweep
+        from fapa.sweep.plots import plot_sweep
 
         for path in plot_sweep(args.out):
             print(f"plot: {path}")
@@ -195,7 +195,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from fapa.sweep_plots import plot_sweep
+    from fapa.sweep.plots import plot_sweep
 
     for path in plot_sweep(args.dir):
         print(f"plot: {path}")

@@ -15,7 +15,6 @@ matplotlib draws without pyplot (no global figure state).
 from __future__ import annotations
 
 import math
-import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,20 +22,17 @@ from typing import Any
 
 import numpy as np
 
+from fapa import atomic
 from fapa.errors import InputError
-from fapa.sweep import CaseResult, push_label, read_rows, summarize, sweep_info
+from fapa.sweep.report import CaseResult, push_label, summarize
+from fapa.sweep.storage import read_rows, sweep_info
 
 MODE_COLORS = {"none": "#7f7f7f", "f-fapa": "#1f77b4", "v-fapa": "#d62728"}
 
 
 def _save(fig: Any, path: Path) -> Path:
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic.AtomicPath(path) as tmp:
+        fig.savefig(tmp, dpi=120, format=path.suffix.lstrip("."))
     return path
 
 

@@ -1,0 +1,21 @@
+"""Outcomes of a sweep run and the criterion of a run that survived its push."""
+
+from __future__ import annotations
+
+RUN_OUTCOMES = ("completed", "infeasible", "fell", "error", "timeout")
+"""Outcomes of a sweep run: those of :func:`fapa.run.run` plus ``timeout``."""
+
+SURVIVED = "completed"
+"""The outcome of a run that survived its push."""
+
+SURVIVAL_RULE = "outcome `completed`"
+"""The criterion of :func:`survived` in words, for the summary table."""
+
+
+def survived(outcome: str) -> bool:
+    """Whether a run with this outcome survived its push: it reached its stop time.
+
+    The one place the sweep decides survival; bisection, the tolerated push and
+    the tables all follow the ``survived`` column this sets.
+    """
+    return outcome == SURVIVED
