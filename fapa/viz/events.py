@@ -1,0 +1,90 @@
+"""Events of a recording: pushes (an arrow while they act) and FAPA solves.
+
+``robot/push`` shows a push while it acts; ``fapa/{solve_ms,failures,adaptations}``
+are time series (cumulative counts); ``events`` logs pushes and FAPA failures.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rerun as rr
+
+from fapa.viz.stream import RecordingStream
+from fapa.viz.style import ADAPTED, PUSH, PUSH_SCALE, PUSH_SHOW_MIN
+
+
+class EventLog:
+    """Pushes and FAPA solves of one recording."""
+
+    def __init__(self, stream: RecordingStream) -> None:
+        self._stream = stream
+        self._push_key: tuple[float, float, tuple[float, ...]] | None = None
+        self._push_clear_t = -math.inf
+        self._fapa_failures = 0
+        self._fapa_adaptations = 0
+        stream.series("fapa/solve_ms", "FAPA solve [ms]", (255, 170, 60, 255))
+        stream.series("fapa/failures", "FAPA failures", ADAPTED)
+        stream.series("fapa/adaptations", "plan adaptations", (255, 170, 60, 255))
+
+    def log_push(
+        self,
+        t: float,
+        direction: np.ndarray,
+        magnitude: float,
+        point: np.ndarray,
+        duration: float,
+        force: float | None = None,
+    ) -> None:
+        """A push at time t [s]: an arrow ending at ``point`` while it acts, and an event.
+
+        See :meth:`fapa.viz.recorder.RunRecorder.log_push` for the arguments.
+        """
+        d = np.asarray(direction, dtype=float).reshape(3)
+        key = (float(magnitude), float(duration), tuple(np.round(d, 9)))
+        ongoing = key == self._push_key and t < self._push_clear_t
+        vector = PUSH_SCALE * float(magnitude) * d
+        label = f"push {magnitude:.1f} m/s² for {duration * 1e3:.0f} ms"
+        if force is not None:
+            label += f" ({force:.0f} N)"
+        self._stream.at(t)
+        self._stream.log(
+            "robot/push",
+            rr.Arrows3D(
+                vectors=[vector],
+                origins=[np.asarray(point, dtype=float).reshape(3) - vector],
+                colors=PUSH,
+                radii=0.015,
+                labels=[label],
+                show_labels=True,
+            ),
+        )
+        if ongoing:
+            return
+        self._push_key = key
+        self._push_clear_t = float(t) + max(float(duration), PUSH_SHOW_MIN)
+        dtxt = ", ".join(f"{c:.2f}" for c in d)
+        self._stream.log(
+            "events", rr.TextLog(f"{label} along ({dtxt}) at t={t:.2f} s", level="WARN")
+        )
+        self._stream.at(self._push_clear_t)
+        self._stream.log("robot/push", rr.Clear(recursive=False))
+
+    def log_fapa(self, t: float, solve_ms: float, success: bool, adapted: bool) -> None:
+        """One FAPA solve at time t [s]: solve time [ms], cumulative failures and adaptations."""
+        if not success:
+            self._fapa_failures += 1
+        if adapted:
+            self._fapa_adaptations += 1
+        self._stream.at(t)
+        self._stream.log("fapa/solve_ms", rr.Scalars(float(solve_ms)))
+        self._stream.log("fapa/failures", rr.Scalars(float(self._fapa_failures)))
+        self._stream.log("fapa/adaptations", rr.Scalars(float(self._fapa_adaptations)))
+        if not success:
+            self._stream.log(
+                "events",
+                rr.TextLog(
+                    f"FAPA found no adapted plan at t={t:.2f} s ({solve_ms:.1f} ms)", level="WARN"
+                ),
+            )
