@@ -1,0 +1,38 @@
+"""Tests of fapa.sweep.spec and the checks of fapa.sweep.cases: a bad spec exits 2 naming the field."""
+
+import pytest
+from sweeps import SMALL, spec_file
+
+from fapa.cli import main
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (SMALL.replace('["empty"]', '["empty", "moon"]'), "scenes[1]: unknown scene 'moon'"),
+        (
+            SMALL.replace("bisection = { lo = 0.0, hi = 16.0, tol = 4.0 }", "magnitudes = [2, -1]"),
+            "magnitudes[1]: must be >= 0",
+        ),
+        (SMALL + "colour = 'red'\n", "unknown field(s) 'colour'"),
+        (SMALL.replace("tol = 4.0", "tol = 4.0, step = 1"), "bisection: unknown field(s) 'step'"),
+        (SMALL.replace("hi = 16.0", "hi = -1.0"), "bisection.hi: must be >= 0"),
+        (SMALL.replace("times = [4.5]", "times = [20.0]"), "times[0]: a push at 20 s"),
+        (SMALL + "plants = ['robby']\n", "plants[0]: unknown plant 'robby'"),
+        (SMALL + "adapt = ['none', 'magic']\n", "adapt[1]: unknown adaptation 'magic'"),
+        (
+            SMALL.replace("times = [4.5]", "phases = [0.5]\nphase_step = 99"),
+            "phase_step: scene 'empty' has footsteps 1..",
+        ),
+        (SMALL.replace("directions = [", "directions = [[0, 0, 0], "), "directions[0]: "),
+        (SMALL + "seeds = [0, 1]\n", "seeds: with jitter = 0"),
+        ("scenes = [", "not valid TOML"),
+    ],
+)
+def test_a_bad_spec_exits_2_naming_the_field_before_anything_runs(tmp_path, capsys, text, message):
+    spec = spec_file(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert not out.exists()
