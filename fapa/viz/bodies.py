@@ -15,7 +15,7 @@ import rerun as rr
 
 from fapa.errors import InputError
 from fapa.viz import BodyMesh
-from fapa.viz.stream import RecordingStream, entity_part
+from fapa.viz.sink import RecordingSink, entity_part
 
 log = logging.getLogger(__name__)
 
@@ -35,12 +35,12 @@ class BodyLog:
     """Body meshes and buffered body poses.
 
     Args:
-        stream: where to log.
+        sink: where to log.
         capacity: frames buffered before they are sent.
     """
 
-    def __init__(self, stream: RecordingStream, capacity: int) -> None:
-        self._stream = stream
+    def __init__(self, sink: RecordingSink, capacity: int) -> None:
+        self._sink = sink
         self._cap = capacity
         self.mesh_names: tuple[str, ...] = ()
         """The bodies of :meth:`log_meshes`, in order."""
@@ -59,7 +59,7 @@ class BodyLog:
             raise InputError(f"body mesh names must be unique, got {names}")
         for m in meshes:
             rgba = tuple(round(255 * c) for c in m.color)
-            self._stream.static(
+            self._sink.static(
                 self._path(m.name),
                 rr.Mesh3D(
                     vertex_positions=m.vertices,
@@ -127,7 +127,7 @@ class BodyLog:
         if n == 0:
             return
         for i, name in enumerate(self._names):
-            self._stream.send(
+            self._sink.send(
                 self._paths[name],
                 self._t[:n],
                 rr.Transform3D.columns(translation=self._p[i, :n], quaternion=self._q[i, :n]),

@@ -11,22 +11,22 @@ import math
 import numpy as np
 import rerun as rr
 
-from fapa.viz.stream import RecordingStream
+from fapa.viz.sink import RecordingSink
 from fapa.viz.style import ADAPTED, PUSH, PUSH_SCALE, PUSH_SHOW_MIN
 
 
 class EventLog:
     """Pushes and FAPA solves of one recording."""
 
-    def __init__(self, stream: RecordingStream) -> None:
-        self._stream = stream
+    def __init__(self, sink: RecordingSink) -> None:
+        self._sink = sink
         self._push_key: tuple[float, float, tuple[float, ...]] | None = None
         self._push_clear_t = -math.inf
         self._fapa_failures = 0
         self._fapa_adaptations = 0
-        stream.series("fapa/solve_ms", "FAPA solve [ms]", (255, 170, 60, 255))
-        stream.series("fapa/failures", "FAPA failures", ADAPTED)
-        stream.series("fapa/adaptations", "plan adaptations", (255, 170, 60, 255))
+        sink.series("fapa/solve_ms", "FAPA solve [ms]", (255, 170, 60, 255))
+        sink.series("fapa/failures", "FAPA failures", ADAPTED)
+        sink.series("fapa/adaptations", "plan adaptations", (255, 170, 60, 255))
 
     def log_push(
         self,
@@ -48,8 +48,8 @@ class EventLog:
         label = f"push {magnitude:.1f} m/s² for {duration * 1e3:.0f} ms"
         if force is not None:
             label += f" ({force:.0f} N)"
-        self._stream.at(t)
-        self._stream.log(
+        self._sink.at(t)
+        self._sink.log(
             "robot/push",
             rr.Arrows3D(
                 vectors=[vector],
@@ -65,11 +65,9 @@ class EventLog:
         self._push_key = key
         self._push_clear_t = float(t) + max(float(duration), PUSH_SHOW_MIN)
         dtxt = ", ".join(f"{c:.2f}" for c in d)
-        self._stream.log(
-            "events", rr.TextLog(f"{label} along ({dtxt}) at t={t:.2f} s", level="WARN")
-        )
-        self._stream.at(self._push_clear_t)
-        self._stream.log("robot/push", rr.Clear(recursive=False))
+        self._sink.log("events", rr.TextLog(f"{label} along ({dtxt}) at t={t:.2f} s", level="WARN"))
+        self._sink.at(self._push_clear_t)
+        self._sink.log("robot/push", rr.Clear(recursive=False))
 
     def log_fapa(self, t: float, solve_ms: float, success: bool, adapted: bool) -> None:
         """One FAPA solve at time t [s]: solve time [ms], cumulative failures and adaptations."""
@@ -77,12 +75,12 @@ class EventLog:
             self._fapa_failures += 1
         if adapted:
             self._fapa_adaptations += 1
-        self._stream.at(t)
-        self._stream.log("fapa/solve_ms", rr.Scalars(float(solve_ms)))
-        self._stream.log("fapa/failures", rr.Scalars(float(self._fapa_failures)))
-        self._stream.log("fapa/adaptations", rr.Scalars(float(self._fapa_adaptations)))
+        self._sink.at(t)
+        self._sink.log("fapa/solve_ms", rr.Scalars(float(solve_ms)))
+        self._sink.log("fapa/failures", rr.Scalars(float(self._fapa_failures)))
+        self._sink.log("fapa/adaptations", rr.Scalars(float(self._fapa_adaptations)))
         if not success:
-            self._stream.log(
+            self._sink.log(
                 "events",
                 rr.TextLog(
                     f"FAPA found no adapted plan at t={t:.2f} s ({solve_ms:.1f} ms)", level="WARN"

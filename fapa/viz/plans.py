@@ -14,7 +14,7 @@ import rerun as rr
 
 from fapa.errors import InputError
 from fapa.plan import Footstep, Plan
-from fapa.viz.stream import RecordingStream, yaw_quaternions
+from fapa.viz.sink import RecordingSink, yaw_quaternions
 from fapa.viz.style import (
     ADAPTED,
     CANDIDATE,
@@ -30,15 +30,15 @@ class PlanLog:
     """The candidate plan and the current plan as it is executed and adapted.
 
     Args:
-        stream: where to log.
+        sink: where to log.
         timing: the timing lanes, updated with every plan.
         half_sole: half length and half width of a sole [m].
     """
 
     def __init__(
-        self, stream: RecordingStream, timing: TimingLog, half_sole: tuple[float, float]
+        self, sink: RecordingSink, timing: TimingLog, half_sole: tuple[float, float]
     ) -> None:
-        self._stream = stream
+        self._sink = sink
         self._timing = timing
         self._half_sole = half_sole
         self.candidate: Plan | None = None
@@ -68,7 +68,7 @@ class PlanLog:
     def log_candidate(self, plan: Plan) -> None:
         """The candidate footsteps (static) and its timing; also the current plan until changed."""
         self.candidate = plan
-        self._stream.static("plan/candidate", self.footsteps(plan.steps, "candidate", CANDIDATE))
+        self._sink.static("plan/candidate", self.footsteps(plan.steps, "candidate", CANDIDATE))
         self._timing.log_nominal(plan)
         self._timing.log(0.0, plan, plan)
 
@@ -83,20 +83,20 @@ class PlanLog:
         drawn = self._drawn
         if drawn is None or drawn[0] is not plan or drawn[1:] != (int(executed), span):
             self._drawn = (plan, int(executed), span)
-            self._stream.at(t)
+            self._sink.at(t)
             if executed > 0:
-                self._stream.log(
+                self._sink.log(
                     "plan/executed", self.footsteps(plan.steps[:executed], "executed", EXECUTED)
                 )
             else:
-                self._stream.log("plan/executed", rr.Clear(recursive=False))
+                self._sink.log("plan/executed", rr.Clear(recursive=False))
             if adapted is not None and len(adapted):
                 steps = [plan.steps[j] for j in adapted]
-                self._stream.log(
+                self._sink.log(
                     "plan/adapted", self.footsteps(steps, "adapted", ADAPTED, adapted.start)
                 )
                 self._adapted_shown = True
             elif self._adapted_shown:
-                self._stream.log("plan/adapted", rr.Clear(recursive=False))
+                self._sink.log("plan/adapted", rr.Clear(recursive=False))
                 self._adapted_shown = False
         self._timing.log(t, self.candidate if self.candidate is not None else plan, plan)

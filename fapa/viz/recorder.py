@@ -28,7 +28,7 @@ from fapa.viz.blueprint import run_blueprint
 from fapa.viz.bodies import BodyLog
 from fapa.viz.events import EventLog
 from fapa.viz.plans import PlanLog
-from fapa.viz.stream import TIMELINE, RecordingStream
+from fapa.viz.sink import TIMELINE, RecordingSink
 from fapa.viz.terrain import log_world
 from fapa.viz.ticks import TickLog
 from fapa.viz.timing import TimingLog, phase_changes
@@ -102,19 +102,19 @@ class RunRecorder:
         self._pose_calls = 0
         self._closed = False
         self._result: Path | None = None
-        self._stream = RecordingStream(Path(path), application_id)
-        self.path = self._stream.path
-        self.part = self._stream.part
+        self._sink = RecordingSink(Path(path), application_id)
+        self.path = self._sink.path
+        self.part = self._sink.part
         # Active, not only default: a recording opens with this layout even when
         # the viewer remembers another one for the application id.
-        self._stream.rec.send_blueprint(run_blueprint(), make_active=True, make_default=True)
-        self._stream.rec.send_recording_name(self.path.stem)
-        self._stream.static("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
-        self._timing = TimingLog(self._stream)
-        self._plans = PlanLog(self._stream, self._timing, half_sole)
-        self._bodies = BodyLog(self._stream, int(flush_every))
+        self._sink.rec.send_blueprint(run_blueprint(), make_active=True, make_default=True)
+        self._sink.rec.send_recording_name(self.path.stem)
+        self._sink.static("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
+        self._timing = TimingLog(self._sink)
+        self._plans = PlanLog(self._sink, self._timing, half_sole)
+        self._bodies = BodyLog(self._sink, int(flush_every))
         self._ticks = TickLog(
-            self._stream,
+            self._sink,
             self._timing,
             self._bodies,
             half_sole,
@@ -123,13 +123,13 @@ class RunRecorder:
             trail_every=int(trail_every),
             trail_seconds=trail_seconds,
         )
-        self._events = EventLog(self._stream)
+        self._events = EventLog(self._sink)
 
     # ------------------------------------------------------------------ static scene
 
     def log_world(self, world: World) -> None:
         """Terrain blocks (translucent boxes) and patches (filled, outlined, labelled), static."""
-        log_world(self._stream, world)
+        log_world(self._sink, world)
 
     def log_candidate_plan(self, plan: Plan) -> None:
         """The candidate footsteps in green (static) and its timing lane ``timing/nominal``.
@@ -232,7 +232,7 @@ class RunRecorder:
         """Send every buffered tick and body pose to the file."""
         self._ticks.flush()
         self._bodies.flush()
-        self._stream.rec.flush()
+        self._sink.rec.flush()
 
     def close(self, ok: bool = True) -> Path | None:
         """Finish the recording.
@@ -252,9 +252,9 @@ class RunRecorder:
                 self._ticks.flush()
                 self._bodies.flush()
         except BaseException:
-            self._stream.close(ok=False)
+            self._sink.close(ok=False)
             raise
-        self._result = self._stream.close(ok)
+        self._result = self._sink.close(ok)
         return self._result
 
     def __enter__(self) -> RunRecorder:

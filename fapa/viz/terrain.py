@@ -10,18 +10,18 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from fapa.viz.stream import RecordingStream, yaw_quaternions
+from fapa.viz.sink import RecordingSink, yaw_quaternions
 from fapa.viz.style import BLOCK, PATCH_LIFT, PATCH_PALETTE
 from fapa.world import World
 
 
-def log_world(stream: RecordingStream, world: World) -> None:
+def log_world(sink: RecordingSink, world: World) -> None:
     """Terrain blocks (translucent boxes) and patches (filled, outlined, labelled), static."""
     if world.blocks:
         bottom = min(0.0, min(float(b.z) for b in world.blocks)) - 0.05
         centers = [(b.x, b.y, 0.5 * (b.z + bottom)) for b in world.blocks]
         half = [(0.5 * b.lx, 0.5 * b.ly, max(0.5 * (b.z - bottom), 1e-3)) for b in world.blocks]
-        stream.static(
+        sink.static(
             "world/blocks",
             rr.Boxes3D(
                 centers=centers,
@@ -41,7 +41,7 @@ def log_world(stream: RecordingStream, world: World) -> None:
         v = np.column_stack([patch.vertices, np.full(len(patch.vertices), z)])
         fan = np.array([(0, k, k + 1) for k in range(1, len(v) - 1)], dtype=np.uint32)
         base = f"world/patches/{patch.index}"
-        stream.static(
+        sink.static(
             f"{base}/surface",
             rr.Mesh3D(
                 vertex_positions=v,
@@ -50,12 +50,12 @@ def log_world(stream: RecordingStream, world: World) -> None:
                 albedo_factor=color,
             ),
         )
-        stream.static(
+        sink.static(
             f"{base}/outline",
             rr.LineStrips3D([np.vstack([v, v[:1]])], radii=0.004, colors=(*color[:3], 255)),
         )
         c = patch.centroid
-        stream.static(
+        sink.static(
             f"{base}/label",
             rr.Points3D(
                 [(c[0], c[1], z)],

@@ -16,7 +16,7 @@ import rerun as rr
 
 from fapa.telemetry import TickRecord
 from fapa.viz.bodies import BodyLog
-from fapa.viz.stream import RecordingStream, entity_part, yaw_quaternions
+from fapa.viz.sink import RecordingSink, entity_part, yaw_quaternions
 from fapa.viz.style import (
     CAPTURE_POINT,
     COM,
@@ -84,7 +84,7 @@ class TickLog:
     """The buffered ticks of one recording.
 
     Args:
-        stream: where to log.
+        sink: where to log.
         timing: the timing lanes (advanced by the ticks, flushed with them).
         bodies: receives the body poses ticks carry.
         half_sole: half length and half width of a sole [m].
@@ -96,7 +96,7 @@ class TickLog:
 
     def __init__(
         self,
-        stream: RecordingStream,
+        sink: RecordingSink,
         timing: TimingLog,
         bodies: BodyLog,
         half_sole: tuple[float, float],
@@ -106,7 +106,7 @@ class TickLog:
         trail_every: int,
         trail_seconds: float | None,
     ) -> None:
-        self._stream = stream
+        self._sink = sink
         self._timing = timing
         self._bodies = bodies
         self._decimate = decimate
@@ -127,7 +127,7 @@ class TickLog:
 
     def _log_styles(self, half_sole: tuple[float, float]) -> None:
         """Static styles of everything sent per tick (the rows carry only data)."""
-        s = self._stream
+        s = self._sink
         s.static("robot/com", rr.Points3D.from_fields(radii=0.03, colors=COM))
         s.static("robot/com_reference", rr.Points3D.from_fields(radii=0.015, colors=COM_REFERENCE))
         s.static("robot/com_trail", rr.LineStrips3D.from_fields(radii=0.004, colors=COM))
@@ -176,7 +176,7 @@ class TickLog:
             if series is None:
                 color = TRACKING_PALETTE[len(self._track) % len(TRACKING_PALETTE)]
                 series = self._track[name] = []
-                self._stream.series(f"tracking/{entity_part(name)}", f"{name} [m]", color)
+                self._sink.series(f"tracking/{entity_part(name)}", f"{name} [m]", color)
             series.append((t, float(value)))
         if self._recorded % self._trail_every == 0:
             self._sample_trail(t, tick.com)
@@ -209,7 +209,7 @@ class TickLog:
             for side_i, side in enumerate(SIDES):
                 self._flush_sole(rows, side_i, side)
                 self._flush_forces(rows, side_i, side)
-            send = self._stream.send
+            send = self._sink.send
             send("mpc/solve_ms", rows[:, _T], rr.Scalars.columns(scalars=rows[:, _MPC_MS]))
             for a, axis in enumerate("xyz"):
                 send(
@@ -220,7 +220,7 @@ class TickLog:
         for name, series in self._track.items():
             if series:
                 arr = np.asarray(series)
-                self._stream.send(
+                self._sink.send(
                     f"tracking/{entity_part(name)}",
                     arr[:, 0],
                     rr.Scalars.columns(scalars=arr[:, 1]),
@@ -233,7 +233,7 @@ class TickLog:
         self._pred.clear()
 
     def _flush_points(self, rows: np.ndarray) -> None:
-        send, times = self._stream.send, rows[:, _T]
+        send, times = self._sink.send, rows[:, _T]
         send("robot/com", times, rr.Points3D.columns(positions=rows[:, _COM]))
         send("robot/zmp", times, rr.Points3D.columns(positions=rows[:, _ZMP]))
         send("robot/capture_point", times, rr.Points3D.columns(positions=rows[:, _CP]))
@@ -267,7 +267,7 @@ class TickLog:
             centers = rows[m, k : k + 3].copy()
             centers[:, 2] += SOLE_HALF_THICKNESS
             fill = np.where(rows[m, k + 4] > 0.5, "solid", "majorwireframe").tolist()
-            self._stream.send(
+            self._sink.send(
                 f"robot/soles/{side}",
                 rows[m, _T],
                 rr.Boxes3D.columns(
@@ -282,7 +282,7 @@ class TickLog:
             return
         times = rows[m, _T]
         f = rows[m, k : k + 3]
-        self._stream.send(f"forces/{side}", times, rr.Scalars.columns(scalars=f[:, 2]))
+        self._sink.send(f"forces/{side}", times, rr.Scalars.columns(scalars=f[:, 2]))
         origins = rows[m, at : at + 3]
         origins = np.where(np.isnan(origins), 0.0, origins)
         shown = np.linalg.norm(f, axis=1) > 1e-6
@@ -292,7 +292,7 @@ class TickLog:
         else:
             cols = rr.Arrows3D.columns(vectors=np.zeros((0, 3)), origins=np.zeros((0, 3)))
             cols = cols.partition(np.zeros(int(m.sum()), dtype=np.int32))
-        self._stream.send(f"robot/contact_forces/{side}", times, cols)
+        self._sink.send(f"robot/contact_forces/{side}", times, cols)
 
     def _flush_trail(self) -> None:
         strips = []
@@ -302,6 +302,6 @@ class TickLog:
                 lo = int(np.searchsorted(self._trail_t[:count], t - self._trail_seconds))
             strips.append(self._trail[lo:count].copy())
         times = [r[0] for r in self._trail_rows]
-        self._stream.send("robot/com_trail", times, rr.LineStrips3D.columns(strips=strips))
+        self._sink.send("robot/com_trail", times, rr.LineStrips3D.columns(strips=strips))
         self._timing.log_cursor(times)
         self._trail_rows.clear()

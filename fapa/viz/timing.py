@@ -15,7 +15,7 @@ import numpy as np
 import rerun as rr
 
 from fapa.plan import Plan
-from fapa.viz.stream import RecordingStream
+from fapa.viz.sink import RecordingSink
 from fapa.viz.style import BAND_LINES, DOUBLE_SUPPORT, SINGLE_SUPPORT, STANDING
 
 STATE_COLOR = {"stand": STANDING, "ds": DOUBLE_SUPPORT, "ss": SINGLE_SUPPORT}
@@ -59,8 +59,8 @@ class TimingLog:
     shows the timing as executed. Its rows are sent by :meth:`flush`.
     """
 
-    def __init__(self, stream: RecordingStream) -> None:
-        self._stream = stream
+    def __init__(self, sink: RecordingSink) -> None:
+        self._sink = sink
         self._plans: tuple[Plan, Plan] | None = None
         self._nominal_bands: Plan | None = None
         self._banded_changes = np.zeros(0)
@@ -72,7 +72,7 @@ class TimingLog:
         self._state = ""
         self._state_rows: list[tuple[float, str]] = []
         for lane in ("timing/nominal", "timing/adapted"):
-            stream.static(
+            sink.static(
                 lane,
                 rr.StateConfiguration(
                     values=list(STATE_COLOR),
@@ -80,7 +80,7 @@ class TimingLog:
                     colors=list(STATE_COLOR.values()),
                 ),
             )
-        stream.static(
+        sink.static(
             "timing/bands/now",
             rr.LineStrips2D.from_fields(
                 radii=rr.Radius.ui_points(1.5), colors=(255, 255, 255, 255), draw_order=10.0
@@ -95,7 +95,7 @@ class TimingLog:
     def log_nominal(self, plan: Plan) -> None:
         """The nominal (candidate) plan's lane ``timing/nominal``, whole."""
         times, states = phase_changes(plan)
-        self._stream.send("timing/nominal", times, rr.StateChange.columns(state=list(states)))
+        self._sink.send("timing/nominal", times, rr.StateChange.columns(state=list(states)))
 
     def log(self, t: float, nominal: Plan, current: Plan) -> None:
         """The timing of the nominal and current plans at time t [s] (nothing when unchanged)."""
@@ -108,7 +108,7 @@ class TimingLog:
         if self._band_h == 0.0:
             self._band_h = max(nominal.duration, 1.0) / 25.0
             h = self._band_h
-            self._stream.static(
+            self._sink.static(
                 "timing/bands/labels",
                 rr.Points2D(
                     [(-1.5 * h, 0.5 * h), (-1.5 * h, 1.9 * h)],
@@ -118,14 +118,14 @@ class TimingLog:
                     colors=(220, 220, 220, 255),
                 ),
             )
-        self._stream.at(t)
+        self._sink.at(t)
         if nominal is not self._nominal_bands:
             self._nominal_bands = nominal
-            self._stream.log("timing/bands/nominal", self._bands(nominal, 0.0))
+            self._sink.log("timing/bands/nominal", self._bands(nominal, 0.0))
         # A new plan object with the same timing (a position-only adaptation) draws nothing new.
         if not np.array_equal(changes, self._banded_changes):
             self._banded_changes = changes
-            self._stream.log("timing/bands/adapted", self._bands(current, 1.4 * self._band_h))
+            self._sink.log("timing/bands/adapted", self._bands(current, 1.4 * self._band_h))
 
     def _bands(self, plan: Plan, y0: float) -> rr.LineStrips2D:
         """A plan's phases as a band of height ``_band_h`` starting at y0, x = time [s].
@@ -177,14 +177,14 @@ class TimingLog:
             h = self._band_h
             x = np.asarray(times)
             ends = [np.column_stack([x, np.full(len(x), y)]) for y in (-0.3 * h, 2.7 * h)]
-            self._stream.send(
+            self._sink.send(
                 "timing/bands/now", times, rr.LineStrips2D.columns(strips=np.stack(ends, axis=1))
             )
 
     def flush(self) -> None:
         """Send the phase changes recorded since the last flush to ``timing/adapted``."""
         if self._state_rows:
-            self._stream.send(
+            self._sink.send(
                 "timing/adapted",
                 [r[0] for r in self._state_rows],
                 rr.StateChange.columns(state=[r[1] for r in self._state_rows]),

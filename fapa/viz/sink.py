@@ -1,6 +1,6 @@
-"""The recording stream: a rerun stream saved to a file that appears only when it closes well.
+"""The recording sink: a rerun stream saved to a file that appears only when it closes well.
 
-Every part of a recording logs through one :class:`RecordingStream`: on one
+Every part of a recording logs through one :class:`RecordingSink`: on one
 timeline ``sim_time`` [s], to entity paths made of safe names.
 """
 
@@ -45,7 +45,7 @@ def time_column(times: Any) -> list[rr.TimeColumn]:
     return [rr.TimeColumn(TIMELINE, duration=times)]
 
 
-class RecordingStream:
+class RecordingSink:
     """A rerun stream written to a temporary file beside ``path``, renamed on :meth:`close`.
 
     Args:
