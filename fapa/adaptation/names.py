@@ -1,0 +1,42 @@
+"""Names of the adaptation modes and of their solvers, as ``Literal`` types."""
+
+from __future__ import annotations
+
+from typing import Literal, get_args
+
+from fapa.errors import InputError
+
+Mode = Literal["f-fapa", "v-fapa"]
+"""Fixed patches (F-FAPA) or variable patches (V-FAPA)."""
+
+FFapaSolver = Literal["default", "sqp", "ipopt"]
+"""F-FAPA solvers: CasADi ``sqpmethod`` with DAQP, ipopt (the paper's), or
+``"default"``: the SQP with ipopt as the fallback when it does not converge."""
+
+VFapaSolver = Literal["default", "ipopt", "bonmin"]
+"""V-FAPA solvers: ``"default"`` and ``"ipopt"`` enumerate the patch assignments
+(each an F-FAPA solve with that F-FAPA solver); ``"bonmin"`` solves the paper's
+MINLP (big-M (16)–(17))."""
+
+NlpSolver = Literal["sqp", "ipopt", "bonmin"]
+"""The CasADi solvers behind them (:mod:`fapa.adaptation.solvers`)."""
+
+MODES: tuple[Mode, ...] = get_args(Mode)
+SOLVERS: dict[str, tuple[str, ...]] = {
+    "f-fapa": get_args(FFapaSolver),
+    "v-fapa": get_args(VFapaSolver),
+}
+"""Solver names per mode; ``"default"`` is the fastest exact one."""
+
+
+def check_names(mode: str, solver: str) -> None:
+    """Refuse an unknown mode or solver.
+
+    Raises:
+        InputError: the message names the valid choices.
+    """
+    if mode not in MODES:
+        raise InputError(f"unknown FAPA mode {mode!r}; available: {', '.join(MODES)}")
+    valid = SOLVERS[mode]
+    if solver not in valid:
+        raise InputError(f"unknown {mode} solver {solver!r}; available: {', '.join(valid)}")

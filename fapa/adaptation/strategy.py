@@ -1,0 +1,289 @@
+"""The interface of the FAPA strategies, and the F-FAPA solve they all build on.
+
+A strategy (F-FAPA, V-FAPA by enumeration, V-FAPA by bonmin; made by
+:func:`fapa.adaptation.make_fapa`) adapts the subplan at t_k through
+:meth:`Fapa.adapt`; :meth:`Fapa.solve` solves the F-FAPA NLP of one patch
+assignment with the strategy's NLP solvers, in order, each with its retries:
+a small least violation again with a larger elastic weight, a solution the
+exact check of (9) rejects again with (21) tightened by the deficit.
+"""
+
+from __future__ import annotations
+
+import abc
+import copy
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import ClassVar
+
+import numpy as np
+
+from fapa.adaptation import solve as nlp_solve
+from fapa.adaptation.build import ProblemBuilder, nlp_sizes
+from fapa.adaptation.check import Checker
+from fapa.adaptation.geometry import Geometry
+from fapa.adaptation.names import Mode, NlpSolver
+from fapa.adaptation.problem import AdaptResult, FapaParams, FapaProblem, footstep_values
+from fapa.adaptation.solvers import NlpLibrary
+from fapa.adaptation.transition import SumWeights
+from fapa.errors import InputError
+from fapa.mpc import LipState, MpcParams
+from fapa.plan import Footstep, Plan
+from fapa.robot import RobotParams
+from fapa.world import World
+
+
+@dataclass(frozen=True)
+class _Try:
+    """One NLP solver's attempt at a problem: its status and, if verified, the plan."""
+
+    status: str
+    solves: int
+    steps: tuple[Footstep, ...] | None = None
+    margins: np.ndarray | None = None
+    final: bool = False  # the problem is infeasible: no other solver is tried
+
+
+class Fapa(abc.ABC):
+    """A FAPA strategy for one robot, world and IS-MPC parametrization.
+
+    Args:
+        robot: gait parameters (kinematic region, bounds (12)–(13)).
+        world: the patches.
+        mpc_params: the IS-MPC parameters (δ, horizons, η, box).
+        solver: the solver name it was made for (:data:`fapa.adaptation.SOLVERS`).
+        attempts: the NLP solvers of :meth:`solve`, in order.
+        params: FAPA parameters. The margin ε is read at every call
+            (see :meth:`with_margin`); the rest when an NLP is built.
+
+    Raises:
+        InputError: a horizon below 1.
+    """
+
+    mode: ClassVar[Mode]
+    free_heights: ClassVar[bool] = False
+    """The heights are variables of the NLP (big-M (17)), not fixed by the patch."""
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        world: World,
+        mpc_params: MpcParams,
+        solver: str,
+        attempts: tuple[NlpSolver, ...],
+        params: FapaParams | None = None,
+    ) -> None:
+        self.robot = robot
+        self.world = world
+        self.mpc_params = mpc_params
+        self.solver = solver
+        self.attempts = attempts
+        self.params = params if params is not None else FapaParams()
+        if self.params.horizon < 1:
+            raise InputError(f"FAPA horizon must be >= 1, got {self.params.horizon}")
+        self.geometry = Geometry(robot, world)
+        self.sums = SumWeights.of(mpc_params)
+        self.builder = ProblemBuilder(self.geometry, mpc_params)
+        self.nlps = NlpLibrary(self.geometry, robot.bounds, self.sums, self.params)
+        self.checker = Checker(self.geometry, mpc_params)
+        self._half = 0.5 * np.asarray(mpc_params.box, dtype=float)
+
+    # ------------------------------------------------------------------ interface
+
+    def adapt(self, state: LipState, plan: Plan, candidate: Plan, t: float) -> AdaptResult:
+        """Adapt the subplan at time t [s]; never raises on solver failure.
+
+        Args:
+            state: measured LIP state (world frame).
+            plan: the current plan (after previous overrides).
+            candidate: the candidate plan (same footstep count and sides).
+            t: time t_k [s].
+
+        Raises:
+            PlanError: the plans do not match.
+        """
+        t0 = time.perf_counter()
+        problem = self.build(state, plan, candidate, t)
+        res = self._adapt(problem, t0)
+        return replace(res, solve_time=time.perf_counter() - t0)
+
+    @abc.abstractmethod
+    def _adapt(self, problem: FapaProblem, t0: float) -> AdaptResult:
+        """The strategy: a result for ``problem`` (``t0``: start of the adaptation [s])."""
+
+    def with_margin(self, margin: float) -> Fapa:
+        """The same strategy asking for ``margin`` [m] inside (21); it shares the NLPs built."""
+        out = copy.copy(self)
+        out.params = replace(self.params, margin=margin)
+        return out
+
+    def prepare(self, plan: Plan) -> int:
+        """Build ahead of time every NLP an adaptation along ``plan`` can need.
+
+        Otherwise each is built on first use (tens of milliseconds each).
+
+        Returns:
+            The number of NLPs built.
+        """
+        sizes = nlp_sizes(plan, self.robot.bounds, self.mpc_params, self.params.horizon)
+        for n, tail in sorted(sizes):
+            for minlp, name in self.nlp_solvers:
+                self.nlps.solver(self.nlps.nlp(n, tail, minlp), name)
+        return len(sizes) * len({minlp for minlp, _ in self.nlp_solvers})
+
+    @property
+    def nlp_solvers(self) -> tuple[tuple[bool, NlpSolver], ...]:
+        """The (big-M formulation, NLP solver) pairs the strategy uses."""
+        return tuple((False, name) for name in self.attempts)
+
+    def build(
+        self,
+        state: LipState,
+        plan: Plan,
+        candidate: Plan,
+        t: float,
+        patches: Sequence[int] | None = None,
+    ) -> FapaProblem:
+        """The NLP data of the adaptation at time t [s] (no solve).
+
+        Args:
+            state: measured LIP state (world frame).
+            plan: the current plan (after previous overrides).
+            candidate: the candidate plan (same footstep count and sides).
+            t: time t_k [s].
+            patches: patch of each footstep l+1 .. l+F' (default: the patches of
+                the candidate footsteps; a footstep fixed by (20) keeps its own).
+
+        Raises:
+            PlanError: the plans do not match.
+        """
+        return self.builder.build(
+            state, plan, candidate, t, self.params, self.free_heights, patches
+        )
+
+    def with_patches(self, problem: FapaProblem, patches: Sequence[int]) -> FapaProblem:
+        """The same adaptation with footsteps l+1 .. l+F' assigned to other patches."""
+        return self.builder.with_patches(problem, patches)
+
+    def check(
+        self, problem: FapaProblem, subplan: Sequence[Footstep]
+    ) -> tuple[str, np.ndarray | None]:
+        """Verify an adapted subplan independently of the NLP (:meth:`Checker.check`)."""
+        return self.checker.check(problem, subplan)
+
+    def cost(self, problem: FapaProblem, steps: Sequence[Footstep]) -> float:
+        """The cost of an adapted subplan: the weighted squared deviation from the candidate."""
+        vals = footstep_values(list(steps))
+        return float(np.sum(self.params.weights * (vals - problem.candidate) ** 2))
+
+    # ------------------------------------------------------------------ F-FAPA solve
+
+    def solve(self, problem: FapaProblem) -> AdaptResult:
+        """Solve the F-FAPA problem of the patches of ``problem``; never raises on solver failure.
+
+        Each solver of :attr:`attempts` in turn until one gives a verified plan
+        or shows the problem infeasible (``found=False`` with the reason).
+        """
+        t0 = time.perf_counter()
+        impossible = self.geometry.unreachable(problem)
+        if impossible:
+            return AdaptResult.failure(problem, f"infeasible: {impossible}", 0, t0)
+        solves = 0
+        statuses: list[str] = []
+        for name in self.attempts:
+            attempt = self._attempt(problem, name)
+            solves += attempt.solves
+            statuses.append(attempt.status)
+            if attempt.steps is not None:
+                return self.verified(
+                    problem, attempt.steps, attempt.margins, "; ".join(statuses), solves, t0
+                )
+            if attempt.final:
+                break
+        return AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
+
+    def _bound(self, tighten: np.ndarray) -> np.ndarray:
+        """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
+        return self.sums.total * self._half - self.params.margin - tighten
+
+    def _attempt(self, problem: FapaProblem, name: NlpSolver) -> _Try:
+        """One NLP solver on ``problem``, with its retries."""
+        rho = self.params.elastic_weight
+        run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)))
+        solves = 1
+        violation = nlp_solve.violation(run.slack, self.params.margin)
+        if run.success and 0.0 < violation < nlp_solve.ESCALATE:
+            # Barely infeasible: a multiplier may exceed ρ. Retry with a
+            # much larger weight from there.
+            rho *= nlp_solve.ESCALATE_FACTOR
+            run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)), run.x)
+            solves += 1
+            violation = nlp_solve.violation(run.slack, self.params.margin)
+        status = f"{name}: {run.status}"
+        if not run.success:
+            return _Try(status, solves)  # the next solver, if any
+        if violation > 0.0:
+            which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
+            status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
+            return _Try(status, solves, final=True)
+        return self._retighten(problem, name, rho, run, status, solves)
+
+    def _retighten(
+        self,
+        problem: FapaProblem,
+        name: NlpSolver,
+        rho: float,
+        run: nlp_solve.NlpRun,
+        status: str,
+        solves: int,
+    ) -> _Try:
+        """Check a solution; while only (9) fails, re-solve with (21) tightened by its deficit."""
+        tighten = np.zeros(3)
+        x = run.x
+        for k in range(nlp_solve.RETIGHTEN + 1):
+            steps = nlp_solve.subplan_of(problem, x)
+            why, margins = self.check(problem, steps)
+            if not why:
+                if k:
+                    status += f"; (21) tightened by {np.max(tighten):.1e} m"
+                return _Try(status, solves, steps, margins)
+            if margins is None or k == nlp_solve.RETIGHTEN:
+                break  # not the feasibility margin (no tightening helps), or given up
+            # The smooth form of (21) was optimistic by this much: tighten.
+            tighten = tighten + np.maximum(-margins, 0.0) + nlp_solve.RETIGHTEN_EXTRA
+            run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(tighten), x)
+            x = run.x
+            solves += 1
+            violation = nlp_solve.violation(run.slack, self.params.margin)
+            if not run.success or violation > 0.0:
+                why = f"{run.status} after tightening (violation {violation:.2e} m)"
+                break
+        return _Try(f"{status}; rejected: {why}", solves)
+
+    def verified(
+        self,
+        problem: FapaProblem,
+        steps: tuple[Footstep, ...],
+        margins: np.ndarray | None,
+        status: str,
+        solves: int,
+        t0: float,
+    ) -> AdaptResult:
+        """The result of a verified subplan (``t0``: start, ``time.perf_counter()`` [s])."""
+        adapted = bool(
+            np.max(np.abs(footstep_values(steps) - problem.current)) > nlp_solve.SAME_TOL
+        )
+        return AdaptResult(
+            found=True,
+            l=problem.l,
+            subplan=steps,
+            cost=self.cost(problem, steps),
+            solve_time=time.perf_counter() - t0,
+            status=status,
+            patches=problem.patches,
+            adapted=adapted,
+            solves=solves,
+            margin=math.nan if margins is None else float(np.min(margins)),
+        )

@@ -1,0 +1,114 @@
+"""V-FAPA: each footstep on its candidate's patch or an adjacent one; by enumeration.
+
+The patch changes cost 2 w_b per footstep moved. :class:`VFapaSearch`
+enumerates the assignments (each footstep l+1 .. l+F' on its candidate patch
+or one adjacent to it), each an F-FAPA solve, in order of a lower bound on
+their cost: 2 w_b per changed footstep plus, per footstep, the weighted
+squared distance of its candidate to the patch (position and height).
+Assignments that are kinematically impossible (a height change outside the
+bounds, or patches farther apart than the kinematic region reaches) are
+skipped; the enumeration stops when the bound reaches the best verified cost.
+It is exact: no assignment that could beat the best plan is left unsolved.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import ClassVar
+
+from fapa.adaptation.names import Mode
+from fapa.adaptation.problem import AdaptResult, FapaProblem, Z
+from fapa.adaptation.strategy import Fapa
+from fapa.plan import Footstep
+
+
+class VFapa(Fapa):
+    """The variable-patch strategies: the patch options, their cost and its lower bounds."""
+
+    mode: ClassVar[Mode] = "v-fapa"
+
+    def cost(self, problem: FapaProblem, steps: Sequence[Footstep]) -> float:
+        """The deviation cost plus 2 w_b per footstep on another patch than its candidate's."""
+        return super().cost(problem, steps) + 2.0 * self.params.w_b * problem.changes
+
+    def options(self, problem: FapaProblem) -> list[list[int]]:
+        """Patches each footstep l+1 .. l+F' may be assigned to (candidate's first)."""
+        out = []
+        for i, kk in enumerate(problem.candidate_patches):
+            if problem.fixed[i]:
+                out.append([problem.patches[i]])
+            else:
+                out.append([kk, *self.world.adjacent(kk)])
+        return out
+
+    def lower_bounds(
+        self, problem: FapaProblem, options: list[list[int]]
+    ) -> list[dict[int, float]]:
+        """Per footstep and option, a lower bound on that choice's part of the cost."""
+        fp = self.params
+        w_xy = min(fp.w_x, fp.w_y)
+        out = []
+        for i, opts in enumerate(options):
+            cand = problem.candidate[i + 1]
+            d: dict[int, float] = {}
+            for kk in opts:
+                if problem.fixed[i]:
+                    d[kk] = 0.0  # constant; counted in the exact cost
+                    continue
+                p = self.world.patches[kk]
+                dist = self.geometry.polygons[kk].nearest(cand[:2])[1]
+                d[kk] = (
+                    (2.0 * fp.w_b if kk != problem.candidate_patches[i] else 0.0)
+                    + w_xy * dist**2
+                    + fp.w_z * (cand[Z] - p.z) ** 2
+                )
+            out.append(d)
+        return out
+
+
+class VFapaSearch(VFapa):
+    """V-FAPA by enumeration of the patch assignments, pruned by a lower bound."""
+
+    def _ordered(self, problem: FapaProblem) -> list[tuple[float, tuple[int, ...]]]:
+        """Every assignment with its lower bound, lowest first (then fewest changes)."""
+        options = self.options(problem)
+        bounds = self.lower_bounds(problem, options)
+        combos = []
+        for combo in itertools.product(*options):
+            lb = sum(bounds[i][kk] for i, kk in enumerate(combo))
+            changes = sum(a != c for a, c in zip(combo, problem.candidate_patches, strict=True))
+            combos.append((lb, changes, combo))
+        combos.sort(key=lambda c: (c[0], c[1]))
+        return [(lb, combo) for lb, _, combo in combos]
+
+    def _adapt(self, problem: FapaProblem, t0: float) -> AdaptResult:
+        max_time = self.params.max_time
+        best: AdaptResult | None = None
+        solves = skipped = 0
+        last_status = "no assignment"
+        timed_out = False
+        for lb, combo in self._ordered(problem):
+            if best is not None and lb >= best.cost - 1e-12:
+                break
+            if max_time is not None and time.perf_counter() - t0 > max_time:
+                timed_out = True
+                break
+            if self.geometry.unreachable(problem, combo):
+                skipped += 1
+                continue
+            sub = problem if combo == problem.patches else self.with_patches(problem, combo)
+            res = self.solve(sub)
+            solves += res.solves
+            last_status = res.status
+            if res.found and (best is None or res.cost < best.cost - 1e-12):
+                best = res
+        note = f"{solves} solves, {skipped} assignments impossible"
+        if timed_out:
+            note += ", time limit"
+        if best is None:
+            status = f"no assignment found ({note}; last: {last_status})"
+            return AdaptResult.failure(problem, status, solves, t0)
+        return replace(best, status=f"{best.status} ({note})", solves=solves)

@@ -1,0 +1,45 @@
+"""FAPA in the loop: its schedule, the robust margin first, the plan it leaves, its summary."""
+
+from __future__ import annotations
+
+from fapa.adaptation import AdaptationLoop
+from fapa.mpc import LipState
+
+from .cases import nominal
+
+
+def test_the_loop_runs_fapa_at_10_hz_or_at_once_when_the_margin_is_low(template, scenes, params):
+    world, plan = scenes["empty"]
+    loop = AdaptationLoop.create(template, world, params, "f-fapa", "default", plan)
+    assert loop.horizon == 3
+    assert not loop.due(3, 1.0)  # not scheduled
+    assert not loop.due(10, 1.0)  # scheduled, but the plan is the candidate's, margin ample
+    assert loop.due(20, 1e-3)  # scheduled, margin below 5 × trigger
+    assert loop.due(23, 1e-4)  # below the trigger: at once
+    t, st = nominal("empty", plan, params)[23]
+    loop.step(st, plan, plan, t)
+    assert not loop.due(23, 1e-4)  # but once per tick
+
+
+def test_a_push_is_adapted_and_counted_in_the_summary(template, scenes, params):
+    world, plan = scenes["two-patches"]
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan)
+    t, st = nominal("two-patches", plan, params)[450]
+    pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
+    new, res = loop.step(pushed, plan, plan, t)
+    assert res.found and res.adapted, res.status
+    assert new is not plan and new.steps[5].z == 0.0
+    assert res.margin >= loop.robust_margin - 1e-6  # the robust plan was found first
+    s = loop.summary()
+    assert (s["mode"], s["solver"], s["solves"], s["adaptations"], s["failures"]) == (
+        "v-fapa",
+        "default",
+        1,
+        1,
+        0,
+    )
+    assert s["nlp_solves"] == res.solves and s["solve_ms"]["max"] > 0.0
+    hopeless = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
+    same, res = loop.step(hopeless, new, plan, t)
+    assert same is new and not res.found
+    assert loop.summary()["failures"] == 1 and loop.failure_reasons == {res.status: 1}

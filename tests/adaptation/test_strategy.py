@@ -1,0 +1,47 @@
+"""What every strategy does: never raise on an infeasible push; NLPs built ahead; margins."""
+
+from __future__ import annotations
+
+import math
+
+from fapa.adaptation import FapaParams, make_fapa
+from fapa.mpc import LipState
+
+from .cases import kicked, nominal
+
+
+def test_a_hopeless_push_is_reported_not_found_and_never_raises(scenes, params, solvers):
+    _, plan = scenes["empty"]
+    t, st = nominal("empty", plan, params)[450]
+    kicked_state = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
+    for mode in ("f-fapa", "v-fapa"):
+        res = solvers["empty"][mode].adapt(kicked_state, plan, plan, t)
+        assert not res.found and not res.adapted
+        assert "infeasible" in res.status
+        assert math.isnan(res.cost)
+        assert res.subplan == plan.subplan(res.l, len(res.subplan) - 1)
+
+
+def test_prepare_builds_the_nlps_of_a_plan_ahead_of_time(template, scenes, params):
+    world, plan = scenes["empty"]
+    fapa = make_fapa(template, world, params, "f-fapa", "sqp", FapaParams(horizon=2))
+    assert fapa.prepare(plan) >= 3
+
+
+def test_a_larger_margin_gives_a_plan_deeper_inside_the_region(scenes, params, solvers):
+    import numpy as np
+
+    rng = np.random.default_rng(7)
+    fapa = solvers["empty"]["f-fapa"]
+    robust = fapa.with_margin(2e-3)
+    assert robust.nlps is fapa.nlps and fapa.params.margin == FapaParams().margin
+    deeper = 0
+    for _ in range(12):
+        case = kicked(rng, "empty", scenes, params, vmax=0.25, t_lo=2.0, t_hi=6.0)
+        a = fapa.adapt(case.state, case.plan, case.candidate, case.t)
+        b = robust.adapt(case.state, case.plan, case.candidate, case.t)
+        if a.found and b.found and a.adapted:
+            deeper += 1
+            assert b.margin >= 2e-3 / 2 - 1e-9
+            assert b.cost >= a.cost - 1e-9  # asking more cannot cost less
+    assert deeper >= 3
