@@ -166,22 +166,13 @@ class ProblemBuilder:
             lb, ub, cur, in_ss, tau, remaining, last, b, mp.dt, params.t_change
         )
         cand_patches = tuple(geo.patch_of(f) for f in candidate.steps[l + 1 : l + n])
-        if patches is None:
+        if patches is None:  # a footstep fixed by (20) keeps its own
             chosen = tuple(
                 geo.patch_of(sub[i + 1]) if fixed[i] else cand_patches[i] for i in range(n - 1)
             )
         else:
-            chosen = tuple(int(k) for k in patches)
-            if len(chosen) != n - 1:
-                raise InputError(
-                    f"expected {n - 1} patches (footsteps {l + 1}..{l + n - 1}), got {len(chosen)}"
-                )
-        for i in range(n - 1):  # (14): the height of the patch, or free for (17)
-            if not fixed[i]:
-                if free_heights:
-                    lb[i + 1, Z], ub[i + 1, Z] = geo.z_lo, geo.z_hi
-                else:
-                    lb[i + 1, Z] = ub[i + 1, Z] = self.world.patches[chosen[i]].z
+            chosen = self._assignment(patches, l, n)
+        self._height_bounds(lb, ub, chosen, fixed, free_heights)
         # Later footsteps that can start within the preview: shortest timings.
         earliest = -tau + float(np.sum(lb[:, DS] + lb[:, SS]))
         tail = preview_tail(plan, l + n, earliest, mp.P * mp.dt)
@@ -207,6 +198,32 @@ class ProblemBuilder:
             in_double_support=not in_ss,
         )
         return self.project_guess(problem)
+
+    @staticmethod
+    def _assignment(patches: Sequence[int], l: int, n: int) -> tuple[int, ...]:
+        chosen = tuple(int(k) for k in patches)
+        if len(chosen) != n - 1:
+            raise InputError(
+                f"expected {n - 1} patches (footsteps {l + 1}..{l + n - 1}), got {len(chosen)}"
+            )
+        return chosen
+
+    def _height_bounds(
+        self,
+        lb: np.ndarray,
+        ub: np.ndarray,
+        chosen: Sequence[int],
+        fixed: Sequence[bool],
+        free_heights: bool,
+    ) -> None:
+        """Patch (14): each free footstep at its patch's height, or within the world's for (17)."""
+        geo = self.geometry
+        for i in range(len(chosen)):
+            if not fixed[i]:
+                if free_heights:
+                    lb[i + 1, Z], ub[i + 1, Z] = geo.z_lo, geo.z_hi
+                else:
+                    lb[i + 1, Z] = ub[i + 1, Z] = self.world.patches[chosen[i]].z
 
     def _values(
         self, state: LipState, plan: Plan, l: int, n: int, tail: int, tau: float, cand: np.ndarray

@@ -8,7 +8,8 @@ squared distance of its candidate to the patch (position and height).
 Assignments that are kinematically impossible (a height change outside the
 bounds, or patches farther apart than the kinematic region reaches) are
 skipped; the enumeration stops when the bound reaches the best verified cost.
-It is exact: no assignment that could beat the best plan is left unsolved.
+Without a time limit (``max_time``) it is exact: no assignment that could beat
+the best plan is left unsolved.
 """
 
 from __future__ import annotations
