@@ -1,4 +1,10 @@
-"""The FAPA strategy of a mode and solver name."""
+"""The FAPA strategy of a mode and solver name.
+
+A new strategy is one more subclass of :class:`~fapa.adaptation.strategy.Fapa`
+(or of :class:`~fapa.adaptation.vfapa.VFapa`, which gives the patch options
+and the lower bounds of their cost) implementing ``_adapt``, its solver name
+in :mod:`fapa.adaptation.names` and one row of the table here.
+"""
 
 from __future__ import annotations
 

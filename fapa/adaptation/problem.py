@@ -47,7 +47,7 @@ class FapaParams:
             [1/m]: the NLP minimizes cost + ρ Σ slack, so that an infeasible
             adaptation ends at its least violation instead of a solver failure;
             a solution is accepted only with no violation (see
-            :mod:`fapa.adaptation`).
+            :mod:`fapa.adaptation.solve`).
         max_time: wall-time limit of one adaptation [s] (None: no limit). The
             V-FAPA enumeration then returns the best verified plan found so far.
         max_iter: iteration limit of the NLP solvers.

@@ -55,8 +55,9 @@ class Fapa(abc.ABC):
         mpc_params: the IS-MPC parameters (δ, horizons, η, box).
         solver: the solver name it was made for (:data:`fapa.adaptation.SOLVERS`).
         attempts: the NLP solvers of :meth:`solve`, in order.
-        params: FAPA parameters. The margin ε is read at every call
-            (see :meth:`with_margin`); the rest when an NLP is built.
+        params: FAPA parameters. The weights, big-M and solver limits are
+            built into the NLPs and solvers; the rest, the margin ε included
+            (see :meth:`with_margin`), is read at every call.
 
     Raises:
         InputError: a horizon below 1.
