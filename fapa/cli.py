@@ -82,8 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, default=None, help="stop after S seconds of sim time")
     r.add_argument(
         "--sensing",
-        default="ideal",
-        help="full-body sensors: ideal (default: the sensors without noise) | noisy",
+        default="noisy",
+        help="full-body sensors: noisy (default) | ideal (the same sensors without noise)",
     )
     r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     r.add_argument(

@@ -153,6 +153,10 @@ class Plan:
         """Time until the end of the last phase [s]."""
         return self._end  # type: ignore[attr-defined,no-any-return]
 
+    def executed(self, t: float) -> int:
+        """Footsteps [0, n) placed by time ``t`` [s]: the two initial ones and those started."""
+        return 2 + int(np.count_nonzero(self.start_times[2:] <= t + 1e-9))
+
     def anchor(self, j: int) -> np.ndarray:
         """Moving-box centre (x, y, z) [m] held after the double support of step j."""
         n = len(self.steps)

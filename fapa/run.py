@@ -1,11 +1,14 @@
 """One run: a scene, a plant, an adaptation mode and pushes, closed loop at 100 Hz.
 
-The loop (DESIGN.md §1): every 10 ms IS-MPC is built from the measured CoM
-state and the current plan and solved; its first ZMP velocity drives the
-template plant directly, or gives the CoM reference of the full-body plant's
-kinematic controller. FAPA, when enabled, runs every 100 ms before the MPC and
-overrides the plan. A run ends ``completed``, ``infeasible`` (an IS-MPC QP had
-no solution: the run stops there), ``fell`` (full-body plants) or ``error``.
+Every 10 ms IS-MPC is built from the plant's CoM state — exact on the
+template, estimated from the sensors on a full-body robot — and the current
+plan, and solved; FAPA, when enabled, runs first (10 Hz, and at once when the
+feasibility margin is gone) and overrides the plan. The first ZMP velocity
+drives the template, or advances the reference pendulum of the full body's
+stabilizer (:mod:`fapa.stabilizer`), whose CoM the kinematic controller
+tracks. A run ends ``completed``, ``infeasible`` (the template, or with
+``stop_on_infeasible``: an IS-MPC QP had no solution), ``fell`` (full-body
+plants: the physics decided) or ``error``.
 """
 
 from __future__ import annotations
@@ -25,16 +28,15 @@ from threadpoolctl import threadpool_limits
 from fapa import atomic
 from fapa.adaptation import AdaptationLoop
 from fapa.errors import FapaError, InputError
-from fapa.estimator import ComEstimator
-from fapa.mpc import IsMpc, LipState, MpcParams
+from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult
 from fapa.plan import Plan
 from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import load_scene
-from fapa.sim.plant import Command, Plant
+from fapa.sim.plant import Command, Plant, make_plant
 from fapa.sim.push import Push
 from fapa.sim.sensors import SENSINGS, Sensing
-from fapa.sim.template import TemplateRunPlant
-from fapa.swing import SwingState, swing_step
+from fapa.stabilizer import gait_state
+from fapa.swing import FootReferences
 from fapa.telemetry import SoleFrame, TickRecord
 from fapa.world import World
 
@@ -79,7 +81,7 @@ class RunConfig:
     rrd: Path | None = None
     summary: Path | None = None
     mpc_backend: str = "structured"
-    sensing: Sensing = "ideal"
+    sensing: Sensing = "noisy"
     seed: int = 0
     stop_on_infeasible: bool | None = None
 
@@ -193,13 +195,11 @@ def _run(
     scene = load_scene(config.scene)
     world, plan = scene.build(robot)
     params = MpcParams.for_robot(robot)
-    mpc = IsMpc(params, backend=config.mpc_backend)
     adaptation = (
         AdaptationLoop.create(robot, world, params, config.adapt, config.fapa_solver, plan)
         if config.adapt != "none"
         else None
     )
-
     recorder = None
     if config.rrd is not None:
         from fapa.viz import RunRecorder  # rerun only when a recording is asked for
@@ -209,231 +209,33 @@ def _run(
         )
         recorder.log_world(world)
         recorder.log_candidate_plan(plan)
-
-    a0 = plan.anchor(0)
-    lip = LipState(np.array([a0[0], a0[1], a0[2] + params.rest_height]), np.zeros(3), a0.copy())
-    plant: Plant
-    if config.plant == "template":
-        plant = TemplateRunPlant(params.eta, lip, config.pushes)
-        estimator = ComEstimator(params.eta)
-    else:
-        from fapa.sim.fullbody import FullBodyRunPlant
-
-        fb = FullBodyRunPlant(
-            robot, scene.blocks, plan, config.pushes, sensing=config.sensing, seed=config.seed
-        )
-        plant = fb
-        com0, _ = fb.measure_com()
-        lip = LipState(com0, np.zeros(3), a0.copy())
-        est = robot.extra.get("observer", {})
-        estimator = ComEstimator(
-            params.eta,
-            float(est.get("gain", 0.05)),
-            float(est.get("reset_threshold", 0.02)),
-        )
-        if recorder is not None:
-            recorder.log_robot_meshes(fb.body_meshes())
-
+    plant = make_plant(
+        config.plant, robot, scene, plan, config.pushes, params.eta, config.sensing, config.seed
+    )
+    if recorder is not None:
+        meshes = plant.meshes()
+        if meshes:
+            recorder.log_robot_meshes(meshes)
+    walk = _Walk(config, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
     end_time = config.duration if config.duration is not None else plan.duration
-    steps_planned = len(plan.steps) - 2
     n_ticks = math.floor(end_time / params.dt + 1e-9)
-    candidate = plan
-    feet = {f.side: SwingState.at_rest(f.position, f.theta) for f in (plan.steps[0], plan.steps[1])}
-    swing_from_z = 0.0
-    solve_ms: list[float] = []
-    infeasible = 0
-    first_infeasible: float | None = None
-    worst_margin = math.inf
-    relax = not config.stops_on_infeasible
-    outcome, reason = "completed", ""
-    t = 0.0
-    ticks: list[TickRecord] = []
-    split = {"mpc": 0.0, "fapa": 0.0, "plant": 0.0, "recording": 0.0}
-    adapted_range: range | None = None
-    overrides: list[tuple[float, int, Plan]] = []
-    pushes = list(config.pushes)
-    # Per push: the CoM velocity change the LIP did not predict, summed over the
-    # ticks the push overlaps (exactly A·duration on the template plant).
-    push_dv = [np.zeros(3) for _ in pushes]
     wall0 = time.perf_counter()
-    k = 0
+    t = 0.0
     try:
         for k in range(n_ticks):
             t = k * params.dt
-            com, vel = plant.measure_com()
-            # A full-body plant estimates the CoM velocity change that external
-            # forces caused over the last tick (what its contact forces do not
-            # explain): it goes to the estimate in full, so a push reaches the MPC.
-            pushed = getattr(plant, "external_velocity_change", None)
-            state, _ = estimator.update(lip, com, vel, pushed() if pushed and k > 0 else None)
-            if config.plant != "template":
-                # the vertical CoM of a position-controlled robot is the kinematic
-                # controller's to track (on the estimate): IS-MPC keeps its own
-                state.com[2], state.com_velocity[2] = lip.com[2], lip.com_velocity[2]
-            t0 = time.perf_counter()
-            problem = mpc.build(state, plan, t)
-            split["mpc"] += time.perf_counter() - t0
-            if adaptation is not None and adaptation.due(k, problem.feasibility.margin):
-                tf = time.perf_counter()
-                new_plan, res = adaptation.step(state, plan, candidate, t)
-                split["fapa"] += time.perf_counter() - tf
-                if recorder is not None:
-                    recorder.log_fapa(t, res.solve_time * 1e3, res.found, new_plan is not plan)
-                if new_plan is not plan:
-                    plan = new_plan
-                    if keep_ticks:
-                        overrides.append((t, res.l, plan))
-                    problem = mpc.build(state, plan, t)
-                    adapted_range = range(res.l, res.l + len(res.subplan))
-                    if recorder is not None:
-                        recorder.log_plan(t, plan, _executed(plan, t), adapted_range)
-            t0 = time.perf_counter()
-            result = mpc.solve(problem, relax=relax)
-            split["mpc"] += time.perf_counter() - t0
-            solve_ms.append(result.solve_time * 1e3)
-            if not result.found:
-                infeasible += 1
-                first_infeasible = t if first_infeasible is None else first_infeasible
-                worst_margin = min(worst_margin, result.feasibility.margin)
-            if not result.usable:
-                outcome = "infeasible"
-                reason = (
-                    f"IS-MPC QP infeasible at t={t:.2f} s (axes {', '.join(result.status)}; "
-                    f"margins {np.array2string(result.feasibility.margins, precision=4)} m)"
-                )
+            if not walk.tick(k, t):
                 break
-            lip = state.advanced(params.eta, result.zmp_velocity, params.dt)
-            # Feet references.
-            phase = plan.phase_at(t + params.dt)
-            lstep = phase.step
-            support = "double"
-            if not phase.in_double_support and lstep < len(plan.steps) - 1:
-                sup = plan.steps[lstep]
-                swing_f = plan.steps[lstep - 1]
-                target = plan.steps[lstep + 1]
-                support = sup.side
-                elapsed = phase.t_in_phase - params.dt
-                if elapsed < 1e-9:
-                    feet[swing_f.side] = SwingState.at_rest(swing_f.position, swing_f.theta)
-                    swing_from_z = swing_f.z
-                feet[swing_f.side] = swing_step(
-                    feet[swing_f.side],
-                    swing_from_z,
-                    target.position,
-                    target.theta,
-                    robot.swing_height,
-                    max(elapsed, 0.0),
-                    sup.t_ss,
-                    params.dt,
-                )
-                feet[sup.side] = SwingState.at_rest(sup.position, sup.theta)
-            else:
-                for f in (plan.steps[lstep - 1], plan.steps[lstep]):
-                    feet[f.side] = SwingState.at_rest(f.position, f.theta)
-            command = Command(result.zmp_velocity, state, lip, feet["left"], feet["right"], support)
-            t1 = time.perf_counter()
-            plant.step(command, params.dt)
-            split["plant"] += time.perf_counter() - t1
-            fell = plant.failure()
-            if fell:
-                outcome, reason = "fell", f"fell at t={t + params.dt:.2f} s: {fell}"
-                break
-            pushed_dv = plant.pushed_velocity()
-            for i, p in enumerate(pushes):
-                if p.overlap(t, t + params.dt + PUSH_WINDOW) > 0.0:
-                    # what the plant attributes to external forces, over the push
-                    # and the PUSH_WINDOW after it (an estimator takes a while)
-                    push_dv[i] += pushed_dv
-            if recorder is not None or keep_ticks or on_tick is not None:
-                t2 = time.perf_counter()
-                com_n, vel_n = plant.measure_com()
-                cp = com_n + vel_n / params.eta
-                box_c = plan.box_centres(np.array([t + params.dt]))[0]
-                rec = TickRecord(
-                    t=t + params.dt,
-                    com=com_n,
-                    com_velocity=vel_n,
-                    zmp=lip.zmp.copy(),
-                    capture_point=cp,
-                    box_centre=box_c,
-                    box_size=np.asarray(params.box),
-                    box_yaw=problem.yaw,
-                    zmp_prediction=result.zmp_prediction[::10],
-                    soles=tuple(
-                        SoleFrame(s, feet[s].position.copy(), feet[s].yaw, support in ("double", s))
-                        for s in ("left", "right")
-                    ),
-                    mpc_solve_ms=result.solve_time * 1e3,
-                    margins=result.feasibility.margins.copy(),
-                    com_reference=lip.com.copy(),
-                    **plant.annotate(),
-                )
-                if keep_ticks:
-                    ticks.append(rec)
-                if on_tick is not None:
-                    on_tick(rec)
-                if recorder is not None:
-                    recorder.log_tick(rec)
-                    for p in pushes:
-                        if p.overlap(t, t + params.dt) > 0.0:
-                            recorder.log_push(
-                                t + params.dt,
-                                np.asarray(p.direction),
-                                p.magnitude,
-                                com_n,
-                                p.duration,
-                                force=plant.mass * p.magnitude,
-                            )
-                    if k % 10 == 0:
-                        recorder.log_plan(t + params.dt, plan, _executed(plan, t), adapted_range)
-                        recorder.log_timing(t + params.dt, candidate, plan)
-                split["recording"] += time.perf_counter() - t2
         else:  # no break: the run lasted its whole duration
             t = n_ticks * params.dt
     except FapaError as exc:
-        outcome, reason = "error", f"{type(exc).__name__}: {exc}"
+        walk.outcome, walk.reason = "error", f"{type(exc).__name__}: {exc}"
         log.exception("run failed")
     except Exception as exc:  # an internal failure is a recorded outcome, not a traceback
-        outcome, reason = "error", f"internal error: {type(exc).__name__}: {exc}"
+        walk.outcome, walk.reason = "error", f"internal error: {type(exc).__name__}: {exc}"
         log.exception("run failed")
     wall = time.perf_counter() - wall0
-    timing = getattr(getattr(plant, "plant", None), "timing", None)
-    if callable(timing) and config.plant != "template":
-        # The full-body plant's own split of its tick: IK and mj_step (+ servos).
-        pt = timing()
-        split["plant.ik"] = pt.ik
-        split["plant.mj_step"] = pt.physics
-    starts = plan.start_times
-    steps_taken = int(sum(1 for j in range(2, len(plan.steps)) if starts[j] <= t + 1e-9))
-    n_done = max(len(solve_ms), 1)
-    summary: dict[str, Any] = {
-        "outcome": outcome,
-        "reason": reason,
-        "t_end": round(t, 6),
-        "scene": scene.name,
-        "plant": config.plant,
-        "robot": robot.name,
-        "adapt": config.adapt,
-        "steps_planned": steps_planned,
-        "steps_taken": steps_taken,
-        "mpc": {
-            "backend": config.mpc_backend,
-            "solves": len(solve_ms),
-            "infeasible": infeasible,
-            "first_infeasible_s": first_infeasible,
-            "worst_margin_m": round(worst_margin, 6) if infeasible else None,
-            "fallbacks": mpc.fallbacks,
-            "solve_ms": {k2: round(v, 4) for k2, v in _stats(solve_ms).items()},
-        },
-        "fapa": adaptation.summary() if adaptation is not None else None,
-        "real_time_factor": round(t / wall, 2) if wall > 0 else None,
-        "wall_time_s": round(wall, 3),
-        "tick_ms": {k2: round(v * 1e3 / n_done, 4) for k2, v in split.items()},
-        "pushes": [
-            _push_report(p, plant.mass, push_dv[i], applied=p.t_end <= t + 1e-9)
-            for i, p in enumerate(pushes)
-        ],
-    }
+    summary = _summary(config, scene.name, robot, walk, t, wall)
     if recorder is not None:
         recorder.close(ok=True)
         summary["rrd"] = str(config.rrd)
@@ -441,18 +243,200 @@ def _run(
         write_summary(Path(config.summary), summary)
     return RunResult(
         summary=summary,
-        ticks=ticks,
-        overrides=overrides,
-        plan=plan,
-        candidate=candidate,
+        ticks=walk.ticks,
+        overrides=walk.overrides,
+        plan=walk.plan,
+        candidate=walk.candidate,
         world=world,
     )
 
 
-def _executed(plan: Plan, t: float) -> int:
-    """Footsteps [0, n) already placed at time t [s]."""
-    starts = plan.start_times
-    return 2 + sum(1 for j in range(2, len(plan.steps)) if starts[j] <= t + 1e-9)
+class _Walk:
+    """The closed loop of one run, tick by tick (see the module docstring)."""
+
+    def __init__(
+        self,
+        config: RunConfig,
+        params: MpcParams,
+        plan: Plan,
+        plant: Plant,
+        adaptation: AdaptationLoop | None,
+        recorder: Any,
+        keep_ticks: bool,
+        on_tick: Callable[[TickRecord], None] | None,
+    ) -> None:
+        self.config, self.params, self.plant = config, params, plant
+        self.plan = self.candidate = plan
+        self.adaptation, self.recorder = adaptation, recorder
+        self.keep_ticks, self.on_tick = keep_ticks, on_tick
+        self.mpc = IsMpc(params, backend=config.mpc_backend)
+        self.stabilizer = plant.stabilizer(params.eta, params.dt)
+        com0, _ = plant.measure_com()
+        self.reference = LipState(com0, np.zeros(3), plan.anchor(0).copy())
+        self.feet = FootReferences(plan, resolve_robot(config).swing_height)
+        self.relax = not config.stops_on_infeasible
+        self.outcome, self.reason = "completed", ""
+        self.solve_ms: list[float] = []
+        self.infeasible = 0
+        self.first_infeasible: float | None = None
+        self.worst_margin = math.inf
+        self.split = {"mpc": 0.0, "fapa": 0.0, "plant": 0.0, "recording": 0.0}
+        self.ticks: list[TickRecord] = []
+        self.overrides: list[tuple[float, int, Plan]] = []
+        self.adapted: range | None = None
+        self.push_dv = [np.zeros(3) for _ in config.pushes]
+
+    def tick(self, k: int, t: float) -> bool:
+        """One control tick at time ``t`` [s]; False when the run ends here."""
+        dt = self.params.dt
+        com, vel = self.plant.measure_com()
+        reference = self.stabilizer.reference(
+            self.reference, com, vel, self.plant.pushed_velocity() if k > 0 else np.zeros(3)
+        )
+        state = gait_state(com, vel, reference)
+        t0 = time.perf_counter()
+        problem = self.mpc.build(state, self.plan, t)
+        self.split["mpc"] += time.perf_counter() - t0
+        problem = self._adapt(k, t, state, problem)
+        t0 = time.perf_counter()
+        result = self.mpc.solve(problem, relax=self.relax)
+        self.split["mpc"] += time.perf_counter() - t0
+        self.solve_ms.append(result.solve_time * 1e3)
+        if not result.found:
+            self.infeasible += 1
+            self.first_infeasible = t if self.first_infeasible is None else self.first_infeasible
+            self.worst_margin = min(self.worst_margin, result.feasibility.margin)
+        if not result.usable:
+            self.outcome = "infeasible"
+            self.reason = (
+                f"IS-MPC QP infeasible at t={t:.2f} s (axes {', '.join(result.status)}; "
+                f"margins {np.array2string(result.feasibility.margins, precision=4)} m)"
+            )
+            return False
+        self.reference = reference.advanced(self.params.eta, result.zmp_velocity, dt)
+        support = self.feet.update(self.plan, t + dt, dt)
+        f = self.feet.feet
+        command = Command(
+            result.zmp_velocity, reference, self.reference, f["left"], f["right"], support
+        )
+        t1 = time.perf_counter()
+        self.plant.step(command, dt)
+        self.split["plant"] += time.perf_counter() - t1
+        fell = self.plant.failure()
+        if fell:
+            self.outcome, self.reason = "fell", f"fell at t={t + dt:.2f} s: {fell}"
+            return False
+        pushed = self.plant.pushed_velocity()
+        for i, p in enumerate(self.config.pushes):
+            if p.overlap(t, t + dt + PUSH_WINDOW) > 0.0:
+                # what the plant attributes to external forces, over the push
+                # and the PUSH_WINDOW after it (an estimator takes a while)
+                self.push_dv[i] += pushed
+        if self.recorder is not None or self.keep_ticks or self.on_tick is not None:
+            t2 = time.perf_counter()
+            self._record(k, t + dt, problem, result, support)
+            self.split["recording"] += time.perf_counter() - t2
+        return True
+
+    def _adapt(self, k: int, t: float, state: LipState, problem: MpcProblem) -> MpcProblem:
+        """Run FAPA when due; the problem on the overridden plan when it adapted."""
+        fapa = self.adaptation
+        if fapa is None or not fapa.due(k, problem.feasibility.margin):
+            return problem
+        tf = time.perf_counter()
+        new_plan, res = fapa.step(state, self.plan, self.candidate, t)
+        self.split["fapa"] += time.perf_counter() - tf
+        if self.recorder is not None:
+            self.recorder.log_fapa(t, res.solve_time * 1e3, res.found, new_plan is not self.plan)
+        if new_plan is self.plan:
+            return problem
+        self.plan = new_plan
+        if self.keep_ticks:
+            self.overrides.append((t, res.l, new_plan))
+        self.adapted = range(res.l, res.l + len(res.subplan))
+        if self.recorder is not None:
+            self.recorder.log_plan(t, new_plan, new_plan.executed(t), self.adapted)
+        return self.mpc.build(state, new_plan, t)
+
+    def _record(
+        self, k: int, t: float, problem: MpcProblem, result: MpcResult, support: str
+    ) -> None:
+        """The tick record: to the list, the callback and the recording."""
+        com, vel = self.plant.measure_com()
+        f = self.feet.feet
+        rec = TickRecord(
+            t=t,
+            com=com,
+            com_velocity=vel,
+            zmp=self.reference.zmp.copy(),
+            capture_point=com + vel / self.params.eta,
+            box_centre=self.plan.box_centres(np.array([t]))[0],
+            box_size=np.asarray(self.params.box),
+            box_yaw=problem.yaw,
+            zmp_prediction=result.zmp_prediction[::10],
+            soles=tuple(
+                SoleFrame(s, f[s].position.copy(), f[s].yaw, support in ("double", s))
+                for s in ("left", "right")
+            ),
+            mpc_solve_ms=result.solve_time * 1e3,
+            margins=result.feasibility.margins.copy(),
+            com_reference=self.reference.com.copy(),
+            **self.plant.annotate(),
+        )
+        if self.keep_ticks:
+            self.ticks.append(rec)
+        if self.on_tick is not None:
+            self.on_tick(rec)
+        rr = self.recorder
+        if rr is None:
+            return
+        rr.log_tick(rec)
+        for p in self.config.pushes:
+            if p.overlap(t - self.params.dt, t) > 0.0:
+                force = self.plant.mass * p.magnitude
+                rr.log_push(t, np.asarray(p.direction), p.magnitude, com, p.duration, force=force)
+        if k % 10 == 0:
+            rr.log_plan(t, self.plan, self.plan.executed(t - self.params.dt), self.adapted)
+            rr.log_timing(t, self.candidate, self.plan)
+
+
+def _summary(
+    config: RunConfig, scene: str, robot: RobotParams, walk: _Walk, t: float, wall: float
+) -> dict[str, Any]:
+    """The run's summary (what the JSON holds)."""
+    split = dict(walk.split)
+    split.update(walk.plant.timing())
+    n_done = max(len(walk.solve_ms), 1)
+    return {
+        "outcome": walk.outcome,
+        "reason": walk.reason,
+        "t_end": round(t, 6),
+        "scene": scene,
+        "plant": config.plant,
+        "robot": robot.name,
+        "adapt": config.adapt,
+        "sensing": config.sensing if config.plant != "template" else None,
+        "steps_planned": len(walk.candidate.steps) - 2,
+        "steps_taken": walk.plant.steps_taken(walk.plan, t),
+        "mpc": {
+            "backend": config.mpc_backend,
+            "solves": len(walk.solve_ms),
+            "infeasible": walk.infeasible,
+            "first_infeasible_s": walk.first_infeasible,
+            "worst_margin_m": round(walk.worst_margin, 6) if walk.infeasible else None,
+            "fallbacks": walk.mpc.fallbacks,
+            "solve_ms": {k: round(v, 4) for k, v in _stats(walk.solve_ms).items()},
+        },
+        "fapa": walk.adaptation.summary() if walk.adaptation is not None else None,
+        "estimation": walk.plant.estimation(),
+        "real_time_factor": round(t / wall, 2) if wall > 0 else None,
+        "wall_time_s": round(wall, 3),
+        "tick_ms": {k: round(v * 1e3 / n_done, 4) for k, v in split.items()},
+        "pushes": [
+            _push_report(p, walk.plant.mass, walk.push_dv[i], applied=p.t_end <= t + 1e-9)
+            for i, p in enumerate(config.pushes)
+        ],
+    }
 
 
 def _push_report(push: Push, mass: float, dv: np.ndarray, applied: bool) -> dict[str, Any]:

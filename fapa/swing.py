@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fapa.plan import Plan
+
 LIFT_FRACTION = 0.25
 """Fraction of a height-changing swing spent rising before moving horizontally [-]."""
 
@@ -153,3 +155,43 @@ def swing_step(
         yaw_rate=float(wz[0]),
         yaw_acceleration=float(az[0]),
     )
+
+
+class FootReferences:
+    """The two sole references of a walk, tick by tick: the swing sole by :func:`swing_step`.
+
+    Args:
+        plan: the plan at the start (its first two footsteps are the initial soles).
+        swing_height: apex of the swing above the higher end point [m].
+    """
+
+    def __init__(self, plan: Plan, swing_height: float) -> None:
+        self.swing_height = swing_height
+        self.feet = {f.side: SwingState.at_rest(f.position, f.theta) for f in plan.steps[:2]}
+        self._from_z = 0.0
+
+    def update(self, plan: Plan, t: float, dt: float) -> str:
+        """Move the references to time ``t`` [s] on ``plan``; the support then (or "double")."""
+        phase = plan.phase_at(t)
+        j = phase.step
+        if phase.in_double_support or j >= len(plan.steps) - 1:
+            for f in (plan.steps[j - 1], plan.steps[j]):
+                self.feet[f.side] = SwingState.at_rest(f.position, f.theta)
+            return "double"
+        support, lift, target = plan.steps[j], plan.steps[j - 1], plan.steps[j + 1]
+        elapsed = phase.t_in_phase - dt
+        if elapsed < 1e-9:
+            self.feet[lift.side] = SwingState.at_rest(lift.position, lift.theta)
+            self._from_z = lift.z
+        self.feet[lift.side] = swing_step(
+            self.feet[lift.side],
+            self._from_z,
+            target.position,
+            target.theta,
+            self.swing_height,
+            max(elapsed, 0.0),
+            support.t_ss,
+            dt,
+        )
+        self.feet[support.side] = SwingState.at_rest(support.position, support.theta)
+        return support.side

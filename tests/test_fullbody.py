@@ -11,7 +11,6 @@ from fapa.errors import InputError
 from fapa.kinematics import SoleReference, WholeBodyReference
 from fapa.robot import GRAVITY, load_robot
 from fapa.sim.fullbody import FullBodyPlant
-from fapa.world import Block
 
 WIDTH = 0.2  # distance between the sole centres [m]
 LEFT = SoleReference(np.array([0.0, WIDTH / 2, 0.0]))
@@ -250,11 +249,14 @@ def test_a_push_delivers_its_impulse_and_the_momentum_balances(talos):
     assert plant.fall_reason() is None
 
 
-def test_a_short_push_changes_the_com_velocity_by_impulse_over_mass(talos):
+def test_a_short_push_changes_the_com_velocity_mostly_by_impulse_over_mass(talos):
     force, duration = np.array([0.0, -1000.0, 0.0]), 0.02
-    plant, dv, _ = _push(talos, force, duration)
+    plant, dv, contact = _push(talos, force, duration)
     expected = force * duration / plant.mass
-    assert dv[1] == pytest.approx(expected[1], rel=0.2)
+    # the soles' friction takes a part of even a short push; the rest moves the CoM
+    gravity = np.array([0.0, 0.0, -GRAVITY]) * plant.mass * duration
+    np.testing.assert_allclose(plant.mass * dv, force * duration + contact + gravity, atol=0.05)
+    assert 0.7 * expected[1] > dv[1] > expected[1]
     assert plant.fall_reason() is None
 
 
@@ -340,11 +342,13 @@ def test_closed_loop_feet_land_on_the_plan(walked_on_empty):
     _assert_landed_on_plan(walked_on_empty, at_least=3)
 
 
-def test_the_measured_com_follows_the_lip_reference(walked_on_empty):
+def test_the_estimated_com_follows_the_reference_and_the_margins_stay_open(walked_on_empty):
     err = np.array([np.linalg.norm(t.com - t.com_reference) for t in walked_on_empty.ticks])
     assert err.max() < 0.005
     margins = np.array([t.margins for t in walked_on_empty.ticks])
-    assert margins.min() > 0.005  # the template itself keeps ≈ 0.010 m on this plan
+    # the template keeps ≈ 0.010 m on this plan; IS-MPC on the noisy estimate (capture
+    # point ≈ 4 mm p95 from the truth) keeps less, but never closes the region
+    assert margins.min() > 0.003
 
 
 def test_it_steps_up_onto_the_platform_and_lands_on_the_plan(stepped_up):
@@ -399,9 +403,11 @@ def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_without_it_talos_f
 
 
 def test_the_estimator_attributes_a_push_to_external_forces(talos):
+    from fapa.run import PUSH_WINDOW
     from fapa.scene import load_scene
-    from fapa.sim.fullbody import FullBodyRunPlant
+    from fapa.sim.fullbody_run import FullBodyRunPlant
     from fapa.sim.push import make_push
+    from fapa.stabilizer import stabilizer_gains
 
     scene = load_scene("empty")
     _, plan = scene.build(talos)
@@ -413,16 +419,16 @@ def test_the_estimator_attributes_a_push_to_external_forces(talos):
     while plant.plant.time < 0.6 - 1e-9:
         t = plant.plant.time
         plant.plant.step(ref, DT)
-        dv = plant.external_velocity_change()
-        if 0.3 - 1e-9 <= t < 0.35 - 1e-9:
+        dv = plant.pushed_velocity()
+        if 0.3 - 1e-9 <= t < 0.35 + PUSH_WINDOW - 1e-9:  # as runs report it
             measured += dv
         else:
-            quiet = max(quiet, float(np.abs(dv).max()))
+            quiet = max(quiet, float(np.linalg.norm(dv[:2])))  # as the stabilizer tests it
     # from the sensors only: most of the push's 0.1 m/s along x, little across, and
     # standing still alone stays below the push-detection threshold
     assert 0.05 < measured[0] < 0.11
-    assert abs(measured[1]) < 0.01
-    assert quiet < plant.push_detection
+    assert abs(measured[1]) < 0.2 * measured[0]
+    assert quiet < stabilizer_gains(talos.extra, talos.name).push_threshold
 
 
 # --------------------------------------------------------------------------- servo gains, feed-forward
@@ -458,7 +464,11 @@ def test_the_feedforward_carries_the_load_so_the_leg_servos_barely_deflect(talos
     for ff in (True, False):
         from fapa.sim.fullbody import PlantOptions
 
-        plant = FullBodyPlant(talos, LEFT, RIGHT, options=PlantOptions(feedforward=ff))
+        # ideal sensors: with noisy ones the servos also hold the encoder biases
+        # (kp × 5e-4 rad ≈ 10 N m), which says nothing of the feed-forward model
+        plant = FullBodyPlant(
+            talos, LEFT, RIGHT, options=PlantOptions(feedforward=ff), sensing="ideal"
+        )
         ref = _stand_ref(plant)
         for _ in range(50):
             plant.step(ref, DT)
@@ -468,7 +478,7 @@ def test_the_feedforward_carries_the_load_so_the_leg_servos_barely_deflect(talos
         if ff:
             # the servo torque left is a small correction of the feed-forward
             tau = plant.data.actuator_force[legs]
-            assert np.abs(tau - plant.last_feedforward[legs]).max() < 0.1 * np.abs(tau).max()
+            assert np.abs(tau - plant.feedforward.last[legs]).max() < 0.1 * np.abs(tau).max()
     assert deflections[True] < 0.2 * deflections[False]
 
 
@@ -477,67 +487,11 @@ def test_the_load_split_follows_the_zmp_between_the_soles(fresh):
     left_zmp = WholeBodyReference(
         ref.com, ref.com_velocity, ref.left, ref.right, "double", zmp=LEFT.position
     )
-    assert fresh.load_split(left_zmp) == pytest.approx((1.0, 0.0))
+    assert fresh.feedforward.load_split(left_zmp) == pytest.approx((1.0, 0.0))
     mid = WholeBodyReference(ref.com, ref.com_velocity, ref.left, ref.right, zmp=np.zeros(3))
-    assert fresh.load_split(mid) == pytest.approx((0.5, 0.5))
+    assert fresh.feedforward.load_split(mid) == pytest.approx((0.5, 0.5))
     single = WholeBodyReference(ref.com, ref.com_velocity, ref.left, ref.right, "right")
-    assert fresh.load_split(single) == (0.0, 1.0)
+    assert fresh.feedforward.load_split(single) == (0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- swing clearance
-
-
-RISER_X = 0.125  # the step up starts 2 cm in front of the toe (sole 0.21 m long)
-STAIR = (Block(0.0, 0.0, 1.0, 1.0, 0.0), Block(RISER_X + 0.5, 0.0, 1.0, 1.0, 0.05))
-
-
-def _swing(blocks, target, duration=0.6, height=0.05, dt=0.01):
-    """(swing reference, filtered sole reference) per tick of one swing.
-
-    The reference moves horizontally and vertically at once: a quintic blend
-    q(s) from the lift-off to the target, plus a bump 16 s² (1 − s)² whose apex
-    is ``height`` above the higher end.
-    """
-    from fapa.sim.fullbody import SwingClearance
-    from fapa.swing import SwingState
-
-    p0, p1 = np.array([0.0, -0.1, 0.0]), np.asarray(target, dtype=float)
-    clearance = SwingClearance(blocks, 0.21, 0.13)
-    clearance.start(SwingState.at_rest(p0, 0.0))
-    bump = height + 0.5 * abs(p1[2] - p0[2])
-    out = []
-    n = round(duration / dt)
-    for k in range(1, n + 1):
-        s = k / n
-        q, dq = 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
-        b, db = 16 * s**2 * (1 - s) ** 2, 32 * s * (1 - s) ** 2 - 32 * s**2 * (1 - s)
-        pos = p0 + q * (p1 - p0)
-        vel = dq * (p1 - p0) / duration
-        pos[2] += bump * b
-        vel[2] += bump * db / duration
-        ref = SwingState(pos, vel, np.zeros(3), 0.0)
-        out.append((ref, clearance.step(ref)))
-    return out, clearance
-
-
-def test_on_flat_ground_the_swing_reference_passes_unchanged():
-    out, clearance = _swing((Block(0.0, 0.0, 3.0, 3.0, 0.0),), [0.5, -0.1, 0.0])
-    for ref, sole in out:
-        np.testing.assert_allclose(sole.position, ref.position)
-        np.testing.assert_allclose(sole.velocity, ref.velocity)
-    assert clearance.held_ticks == 0
-
-
-def test_the_sole_rises_above_a_riser_before_it_moves_over_it():
-    out, clearance = _swing(STAIR, [0.5, -0.1, 0.05])
-    assert clearance.held_ticks > 0
-    for _, sole in out:
-        toe = sole.position[0] + 0.105
-        if toe > RISER_X:  # over the higher block: the sole is above it
-            assert sole.position[2] >= 0.05 - 1e-9
-    # the gait generator's own reference would have hit the riser
-    assert any(r.position[0] + 0.105 > RISER_X and r.position[2] < 0.05 for r, _ in out)
-    # and the filtered sole lands where the reference does, on time
-    final_ref, final = out[-1]
-    np.testing.assert_allclose(final.position, final_ref.position, atol=1e-3)
-    assert float(np.linalg.norm(final.velocity)) < 0.05

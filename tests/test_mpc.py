@@ -164,3 +164,30 @@ def test_an_infeasible_problem_is_reported_not_used(template, params):
         assert not res.found
         assert "SOLVED" != res.status[0]
         assert np.all(res.zmp_velocity == 0)
+
+
+def test_the_relaxed_solution_keeps_the_zmp_bounds_and_violates_8_least(template, params):
+    """With relax, an infeasible QP gives the solution of (8) clipped into the region (9)."""
+    rng = np.random.default_rng(5)
+    mpc = IsMpc(params)
+    row = stability_row(params)
+    relaxed = 0
+    for _ in range(40):
+        plan, t, state = _random_case(rng, template, params, kick=0.3)
+        problem = mpc.build(state, plan, t)
+        res = mpc.solve(problem, relax=True)
+        if res.found:
+            assert not res.relaxed
+            continue
+        assert res.relaxed and res.usable
+        assert res.feasibility.margin < 0  # the original problem's region is reported
+        x = res.zmp_prediction - problem.origin
+        x[:, :2] = x[:, :2] @ rotation(problem.yaw)
+        assert np.all(x >= problem.lower - 1e-7) and np.all(x <= problem.upper + 1e-7)
+        # (8) is violated by exactly the distance of its value to the interval (9)
+        lhs = row.w @ (x - problem.x0[:, 2])
+        f = problem.feasibility
+        nearest = np.clip(f.value, f.lower, f.upper)
+        np.testing.assert_allclose(lhs, nearest, atol=2e-6)
+        relaxed += 1
+    assert relaxed >= 5

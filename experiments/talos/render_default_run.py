@@ -19,7 +19,7 @@ import numpy as np
 
 from fapa.cli import DEFAULT_ADAPT, DEFAULT_PLANT, DEFAULT_PUSHES, DEFAULT_SCENE
 from fapa.run import RunConfig, run
-from fapa.sim.fullbody import FullBodyRunPlant
+from fapa.sim.fullbody_run import FullBodyRunPlant
 from fapa.sim.push import parse_push
 
 TIMES = [1.0, 4.52, 7.0, 8.55, 12.0, 15.0]

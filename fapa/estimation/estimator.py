@@ -38,6 +38,8 @@ from fapa.robot import GRAVITY
 from fapa.sim.sensors import SensorReadings
 
 _G = np.array([0.0, 0.0, -GRAVITY])
+MIN_SWING = 0.25
+"""A contact that follows at least this long off the ground is a touchdown (a step) [s]."""
 
 
 @dataclass(frozen=True)
@@ -148,12 +150,13 @@ class StateEstimator:
         weight = mass * GRAVITY
         self.contact = ContactDetector(p.contact_on * weight, p.contact_off * weight)
         self.touchdowns = [0, 0]
-        """Touchdowns counted per sole (left, right) since the start."""
+        """Touchdowns (left, right) since the start, each after ≥ MIN_SWING off the ground."""
         F, Q = constant_acceleration(dt, p.base_accel_noise)
         self._base = AxisKalman(F, Q, np.diag([1e-6, 1e-4]))
         F, Q = with_disturbance(dt, p.com_accel_noise, p.com_disturbance_walk)
         self._com = AxisKalman(F, Q, np.diag([1e-6, 1e-4, 1.0]))
         self._anchors: list[np.ndarray | None] = [None, None]
+        self._lift_off = [0.0, 0.0]
         self._offset = np.zeros(3)
         self._yaw_offset = 0.0
         self._history: deque[tuple[float, np.ndarray, float]] = deque(maxlen=64)
@@ -228,9 +231,12 @@ class StateEstimator:
             self._base.predict(np.vstack([0.5 * dt * dt * acc_world, dt * acc_world]))
         for i in range(2):
             if contacts[i] and not was[i]:
-                self.touchdowns[i] += 1
+                if r.t - self._lift_off[i] >= MIN_SWING:
+                    self.touchdowns[i] += 1
                 self._anchors[i] = self._base.x[0] + body.soles[i]
             elif not contacts[i]:
+                if was[i]:
+                    self._lift_off[i] = r.t
                 self._anchors[i] = None
         weights = np.array([max(normal[i], 0.0) if contacts[i] else 0.0 for i in range(2)])
         self._odometry(body.soles, body.sole_velocities, weights)

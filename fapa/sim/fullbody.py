@@ -1,25 +1,27 @@
-"""Full-body plant: the robot in MuJoCo physics, its joints servoing the kinematic controller.
+"""Full-body plant: the robot in MuJoCo physics, controlled from its own sensors.
 
 Every control tick (:meth:`FullBodyPlant.step`):
 
-1. the leg that swings gets its swing servo gains, the others their stance
-   gains (:meth:`FullBodyPlant._schedule_servos`, the servo torque kept
-   continuous);
-2. the whole-body controller solves q̇* at the measured configuration;
-3. the inverse dynamics of the desired motion, with the load on the
-   supporting soles, gives feed-forward joint torques τ_ff
-   (:meth:`FullBodyPlant.feedforward_torques`);
-4. the desired joint positions q_d are integrated with q̇* along the physics
-   sub-steps, and each servo gets ``kp (q_d − q) + kv (q̇* − q̇) + τ_ff`` (one
-   MuJoCo position actuator per joint: ``ctrl = q_d + (kv / kp) q̇* + τ_ff / kp``,
-   the total clamped to the joint's effort);
-5. ``mj_step`` runs for the control period; scheduled pushes act on the
-   base body through ``xfrc_applied`` for exactly the sub-steps that fall in
-   their window.
+1. control, from the sensor readings and the state estimate only
+   (:meth:`FullBodyPlant.control`): the swinging leg gets its swing servo
+   gains (bumpless on the encoders), the whole-body IK solves q̇* at the
+   estimated configuration, the inverse dynamics of the desired motion with
+   the load on the supporting soles gives feed-forward torques τ_ff, and the
+   servo targets start from the last desired joints held near the encoders;
+2. physics (:meth:`FullBodyPlant._actuate`): ``mj_step`` for the control
+   period, each servo getting ``kp (q_d − q) + kv (q̇* − q̇) + τ_ff`` with q_d
+   moving along q̇* (one MuJoCo position actuator per joint, the total clamped
+   to the joint's effort); scheduled pushes act on the base through
+   ``xfrc_applied`` for exactly the sub-steps in their window; the sensors
+   are sampled after every sub-step;
+3. sensing and estimation: :class:`fapa.sim.sensors.SensorSuite` readings
+   (noise, bias, latency) go to :class:`fapa.estimation.estimator.StateEstimator`.
 
 The base is free (a MuJoCo free joint): the robot stands on its soles through
-real contacts only. :class:`FullBodyRunPlant` puts the plant behind the run
-loop's plant protocol, the swing sole through :class:`SwingClearance`.
+real contacts only. Before the run's t = 0 it stands for ``settle_time`` under
+the controller. The simulation's state is read only by the physics and by the
+truth accessors (:meth:`FullBodyPlant.true_com`, sole poses, contact forces,
+falls) that judge and score, never by :meth:`FullBodyPlant.control`.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -37,6 +39,7 @@ import numpy as np
 from fapa.errors import InputError, SolverError
 from fapa.estimation.estimator import StateEstimator, estimator_params
 from fapa.estimation.kinematics import RobotKinematics
+from fapa.feedforward import InverseDynamics
 from fapa.kinematics import (
     SoleReference,
     WholeBodyController,
@@ -45,14 +48,9 @@ from fapa.kinematics import (
     WholeBodySolution,
     yaw_of,
 )
-from fapa.plan import Plan
 from fapa.robot import RobotParams
 from fapa.sim import mjcf
-from fapa.sim.plant import Command
-from fapa.sim.push import Push
 from fapa.sim.sensors import Sensing, SensorSuite, sensing_params
-from fapa.swing import SwingState
-from fapa.telemetry import SoleFrame
 
 log = logging.getLogger(__name__)
 
@@ -181,7 +179,7 @@ class PlantOptions:
         max_tracking_error: bound of |q_d − q| of the servo targets [rad] (anti wind-up).
         settle_time: physics time run with the initial targets after placing the robot [s].
         feedforward: add the inverse-dynamics torques of the desired motion to the
-            servos (see :meth:`FullBodyPlant.feedforward_torques`).
+            servos (:class:`fapa.feedforward.InverseDynamics`).
     """
 
     max_tracking_error: float = 0.3
@@ -218,7 +216,7 @@ class FullBodyPlant:
         ground: bool = True,
         gains: WholeBodyGains | None = None,
         options: PlantOptions | None = None,
-        sensing: Sensing = "ideal",
+        sensing: Sensing = "noisy",
         seed: int = 0,
     ) -> None:
         self.robot = robot
@@ -252,7 +250,10 @@ class FullBodyPlant:
         self._kp = kp.copy()
         self._kv_over_kp = -model.actuator_biasprm[:, 2] / kp
         self._setup_servo_schedule()
-        self._setup_feedforward()
+        cfg = self.controller.config
+        self.feedforward = InverseDynamics(
+            model, self.pinocchio, (cfg.left_sole_body, cfg.right_sole_body)
+        )
         self._pushes: list[_PushState] = []
         self._warnings_seen = self.data.warning.number.copy()
         self.mujoco_warnings: list[str] = []
@@ -541,7 +542,7 @@ class FullBodyPlant:
         ff = self._kv_over_kp * joints_qdot
         if self.options.feedforward:
             # a position servo adds τ_ff when its target is shifted by τ_ff / kp
-            ff = ff + self.feedforward_torques(ref, est.qpos, qdot, dt_control) / self._kp
+            ff = ff + self.feedforward.torques(ref, est.qpos, qdot, dt_control) / self._kp
         bound = self.options.max_tracking_error
         q_start = np.clip(self.q_desired[self._act_q], enc - bound, enc + bound)
         self.q_desired[self._act_q] = q_start + dt_control * joints_qdot
@@ -626,91 +627,6 @@ class FullBodyPlant:
         self._kv_over_kp = gains[:, 1] / gains[:, 0]
         self._swinging = swinging
 
-    # -- inverse-dynamics feed-forward ----------------------------------------------
-
-    def _setup_feedforward(self) -> None:
-        pc = self.pinocchio
-        pm = pc.model
-        # the rotor inertia MuJoCo adds to the actuated joints
-        arm = np.zeros(pm.nv)
-        for jid in range(2, pm.njoints):
-            name = pm.names[jid]
-            arm[pm.joints[jid].idx_v] = self.model.dof_armature[self.model.joint(name).dofadr[0]]
-        pm.armature = arm
-        self._pin_data = pm.createData()
-        cfg = self.controller.config
-        self._sole_frames = (
-            pm.getFrameId(cfg.left_sole_body),
-            pm.getFrameId(cfg.right_sole_body),
-        )
-        names = [self.model.joint(int(j)).name for j in self.model.actuator_trnid[:, 0]]
-        self._act_pin_v = np.array([pm.joints[pm.getJointId(n)].idx_v for n in names])
-        self._v_desired_prev: np.ndarray | None = None
-        self.last_feedforward = np.zeros(self.model.nu)
-        """Feed-forward joint torques of the last tick [N m] (actuator order)."""
-
-    def load_split(self, ref: WholeBodyReference) -> tuple[float, float]:
-        """Share of the weight the (left, right) soles should carry under ``ref`` [-].
-
-        A swinging sole carries nothing; in double support the ZMP of the
-        reference (its CoM when it has none) projected on the segment between
-        the two sole references sets the split.
-        """
-        if ref.support == "left":
-            return 1.0, 0.0
-        if ref.support == "right":
-            return 0.0, 1.0
-        point = ref.zmp if ref.zmp is not None else ref.com
-        left, right = ref.left.position[:2], ref.right.position[:2]
-        axis = left - right
-        n2 = float(axis @ axis)
-        alpha = 0.5 if n2 < 1e-12 else float(np.clip((point[:2] - right) @ axis / n2, 0.0, 1.0))
-        return alpha, 1.0 - alpha
-
-    def feedforward_torques(
-        self, ref: WholeBodyReference, qpos: np.ndarray, qdot: np.ndarray, dt: float
-    ) -> np.ndarray:
-        """Joint torques [N m] (actuator order) realising the desired motion with the soles loaded.
-
-        Inverse dynamics (Pinocchio RNEA) at the measured configuration, the
-        desired velocity q̇* and the acceleration of q̇* since the last tick:
-        τ_id = M a + h. The base rows of τ_id are what the contact wrenches F_i
-        of the supporting soles must provide, Σ J_i,baseᵀ F_i = τ_id,base; the
-        wrenches minimise Σ ‖F_i‖² / w_i with the load split w_i of
-        :meth:`load_split` (in single support the stance wrench is then
-        unique), and the joints get τ = τ_id,joints − Σ J_i,jointsᵀ F_i. The
-        servos then only correct what the model does not predict, instead of
-        holding the load through their deflection.
-
-        Args:
-            ref: the reference of the tick (support, sole and ZMP references).
-            qdot: q̇* of the tick (MuJoCo tangent layout, nv).
-            dt: control period [s].
-        """
-        import pinocchio as pin
-
-        pc, pm, pd = self.pinocchio, self.pinocchio.model, self._pin_data
-        q, v = pc.to_pinocchio(qpos, qdot)
-        prev = self._v_desired_prev
-        a = np.zeros(pm.nv) if prev is None else (v - prev) / dt
-        self._v_desired_prev = v
-        tau = pin.rnea(pm, pd, q, v, a)
-        pin.computeJointJacobians(pm, pd, q)
-        pin.updateFramePlacements(pm, pd)
-        weights = self.load_split(ref)
-        jacs = [
-            (w, pin.getFrameJacobian(pm, pd, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED))
-            for w, f in zip(weights, self._sole_frames, strict=True)
-            if w > 0.0
-        ]
-        gram = sum(w * j[:, :6].T @ j[:, :6] for w, j in jacs)
-        lam = np.linalg.solve(gram, tau[:6])
-        for w, j in jacs:
-            tau[6:] -= j[:, 6:].T @ (w * j[:, :6] @ lam)
-        out = tau[self._act_pin_v]
-        self.last_feedforward = out
-        return out
-
     def _after_physics(self) -> None:
         """Positions of bodies/sites for the final state (mj_step leaves them one step old)."""
         mujoco.mj_kinematics(self.model, self.data)
@@ -739,327 +655,3 @@ def _sole_ref(pose: PoseLike | SoleReference) -> SoleReference:
         return SoleReference(position=np.asarray(pose.position, dtype=float), yaw=float(pose.yaw))
     except AttributeError as exc:
         raise InputError(f"a sole pose needs .position and .yaw, got {pose!r}") from exc
-
-
-@dataclass(frozen=True)
-class ClearanceOptions:
-    """Terrain clearance of the swing sole (see :class:`SwingClearance`).
-
-    Attributes:
-        margin: horizontal distance kept from terrain higher than the sole [m].
-        clearance: height above such terrain the sole needs before it moves over it [m].
-        catch_up: the held-back sole rejoins the reference over this many times
-            the time it was held [-] (its pace then peaks at 1 + 1.5 / catch_up
-            times the reference's).
-    """
-
-    margin: float = 0.015
-    clearance: float = 0.005
-    catch_up: float = 5.0
-
-
-def _overlap(
-    c1: np.ndarray, h1: np.ndarray, yaw1: float, c2: np.ndarray, h2: np.ndarray, yaw2: float
-) -> bool:
-    """Whether two rectangles (centre (2,), half sizes (2,), yaw) overlap (separating axes)."""
-    axes = []
-    for yaw in (yaw1, yaw2):
-        c, s = math.cos(yaw), math.sin(yaw)
-        axes.append(np.array([[c, s], [-s, c]]))  # rows: the rectangle's x and y axes
-    d = c2 - c1
-    for k in range(2):
-        for axis in axes[k]:
-            r1 = abs(axes[0][0] @ axis) * h1[0] + abs(axes[0][1] @ axis) * h1[1]
-            r2 = abs(axes[1][0] @ axis) * h2[0] + abs(axes[1][1] @ axis) * h2[1]
-            if abs(d @ axis) > r1 + r2:
-                return False
-    return True
-
-
-class SwingClearance:
-    """Keeps the swing sole from moving into terrain it has not yet risen above.
-
-    The gait generator's swing reference moves the sole horizontally and
-    vertically at the same time, whatever the terrain: lifting off close to
-    the riser of a higher block, the toe strikes the riser before the sole
-    is above it. This filter replays the horizontal part (x, y, yaw) of the
-    reference on a clock of its own, which stops while the sole footprint,
-    grown by ``margin``, would reach terrain higher than the terrain under
-    the sole and less than ``clearance`` below the sole's reference height,
-    and runs up to ``max_rate`` times faster afterwards until it has caught
-    up with the reference. The vertical reference, the landing point and the
-    swing duration are unchanged; on terrain that never blocks the sole the
-    output is the reference itself.
-
-    Args:
-        blocks: terrain blocks (``x, y, lx, ly, z`` [m], optional ``yaw`` [rad]).
-        sole_length: sole rectangle length [m].
-        sole_width: sole rectangle width [m].
-        options: margins and catch-up rates.
-    """
-
-    def __init__(
-        self,
-        blocks: Iterable[mjcf.BlockLike],
-        sole_length: float,
-        sole_width: float,
-        options: ClearanceOptions | None = None,
-    ) -> None:
-        self.options = options if options is not None else ClearanceOptions()
-        self._blocks = [
-            (
-                np.array([float(b.x), float(b.y)]),
-                0.5 * np.array([float(b.lx), float(b.ly)]),
-                float(getattr(b, "yaw", 0.0)),
-                float(b.z),
-            )
-            for b in blocks
-        ]
-        self._half = 0.5 * np.array([sole_length, sole_width])
-        self._history: list[tuple[np.ndarray, float, np.ndarray, float]] = []
-        self._clock = 0.0
-        self._release: tuple[int, float, float] | None = None
-        self._holding = False
-        self.held_ticks = 0
-        """Ticks the horizontal motion was held, over the filter's life."""
-
-    def height_under(self, xy: np.ndarray, yaw: float, grow: float = 0.0) -> float:
-        """Highest terrain under a sole footprint grown by ``grow`` [m] (−inf if none)."""
-        half = self._half + grow
-        heights = [z for c, h, byaw, z in self._blocks if _overlap(xy, half, yaw, c, h, byaw)]
-        return max(heights) if heights else -math.inf
-
-    def start(self, lift_off: SwingState) -> None:
-        """Begin a swing from the sole reference at lift-off."""
-        self._history = [(lift_off.position[:2].copy(), lift_off.yaw, np.zeros(2), 0.0)]
-        self._clock = 0.0
-        self._release = None
-        self._holding = False
-
-    @property
-    def lag(self) -> float:
-        """How far the filtered sole is behind the reference [control ticks]."""
-        return len(self._history) - 1 - self._clock if self._history else 0.0
-
-    @property
-    def gap(self) -> float:
-        """Horizontal distance between the filtered sole and the reference [m]."""
-        if not self._history:
-            return 0.0
-        return float(np.linalg.norm(self._at(self._clock)[0] - self._history[-1][0]))
-
-    def _at(self, clock: float) -> tuple[np.ndarray, float, np.ndarray, float]:
-        k = min(int(clock), len(self._history) - 1)
-        if k == len(self._history) - 1:
-            return self._history[k]
-        f = clock - k
-        (p0, y0, v0, w0), (p1, y1, v1, w1) = self._history[k], self._history[k + 1]
-        return p0 + f * (p1 - p0), y0 + f * (y1 - y0), v0 + f * (v1 - v0), w0 + f * (w1 - w0)
-
-    def _catch_up(self, now: int) -> tuple[float, float]:
-        """Clock and pace at tick ``now``: a smoothstep takes the lag of the release to 0."""
-        if self._release is None:
-            return float(now), 1.0
-        start, lag, span = self._release
-        u = min(max((now - start) / span, 0.0), 1.0)
-        if u >= 1.0:
-            self._release = None
-            return float(now), 1.0
-        smooth = u * u * (3.0 - 2.0 * u)
-        pace = 1.0 + lag * 6.0 * u * (1.0 - u) / span
-        return now - lag * (1.0 - smooth), pace
-
-    def _blocked(self, clock: float, height: float) -> bool:
-        o = self.options
-        xy, yaw, _, _ = self._at(self._clock)
-        nxy, nyaw, _, _ = self._at(clock)
-        ahead = self.height_under(nxy, nyaw, o.margin)
-        return ahead > self.height_under(xy, yaw) + 1e-4 and ahead > height - o.clearance
-
-    def step(self, ref: SwingState) -> SoleReference:
-        """The sole reference to track this tick, from the gait generator's swing reference."""
-        if not self._history:
-            self.start(ref)
-        self._history.append(
-            (ref.position[:2].copy(), ref.yaw, ref.velocity[:2].copy(), ref.yaw_rate)
-        )
-        now = len(self._history) - 1
-        height = float(ref.position[2])
-        if self._holding and not self._blocked(self._clock + 1.0, height):
-            # free again: rejoin the reference smoothly
-            lag = now - self._clock
-            self._release = (now - 1, lag, max(1.0, self.options.catch_up * lag))
-            self._holding = False
-        if self._holding:
-            clock, pace = self._clock, 0.0
-        else:
-            clock, pace = self._catch_up(now)
-            if self._blocked(clock, height):
-                self._holding, self._release = True, None
-                clock, pace = self._clock, 0.0
-        if self._holding:
-            self.held_ticks += 1
-        self._clock = clock
-        xy, yaw, vxy, wz = self._at(clock)
-        position = np.array([xy[0], xy[1], ref.position[2]])
-        velocity = np.array([pace * vxy[0], pace * vxy[1], ref.velocity[2]])
-        return SoleReference(position, yaw, velocity, pace * wz)
-
-
-class FullBodyRunPlant:
-    """A full-body plant behind the run loop's :class:`fapa.sim.plant.Plant` protocol.
-
-    It turns each :class:`fapa.sim.plant.Command` into a
-    :class:`fapa.kinematics.WholeBodyReference` (the CoM of the tick, the LIP
-    velocity and ZMP at its end, the sole references with the swing sole
-    through :class:`SwingClearance`) and steps :class:`FullBodyPlant`;
-    pushes become forces mass × acceleration on the base.
-
-    Args:
-        robot: a full-body robot.
-        blocks: terrain blocks of the scene.
-        plan: the footstep plan (its first two footsteps are the initial soles).
-        pushes: pushes to apply.
-        options: plant options.
-        clearance: swing clearance options.
-    """
-
-    def __init__(
-        self,
-        robot: RobotParams,
-        blocks: Any,
-        plan: Plan,
-        pushes: tuple[Push, ...],
-        options: PlantOptions | None = None,
-        clearance: ClearanceOptions | None = None,
-        sensing: Sensing = "ideal",
-        seed: int = 0,
-    ) -> None:
-        blocks = list(blocks)
-        feet = {f.side: f for f in plan.steps[:2]}
-        self.plant = FullBodyPlant(
-            robot,
-            SoleReference(feet["left"].position, feet["left"].theta),
-            SoleReference(feet["right"].position, feet["right"].theta),
-            blocks,
-            ground=False,
-            options=options,
-            sensing=sensing,
-            seed=seed,
-        )
-        self.mass = self.plant.mass
-        for p in pushes:
-            self.plant.apply_push((self.mass * p.acceleration).tolist(), p.t, p.duration)
-        self.clearance = SwingClearance(blocks, robot.foot_length, robot.foot_width, clearance)
-        self._mesh_bodies = sorted({m.body for m in self.meshes_raw()})
-        self.push_detection = 0.02
-        """Horizontal unexplained CoM velocity change per tick taken as a push [m/s]."""
-        self._errors: dict[str, float] = {}
-        self._support = "double"
-        self._last: dict[str, SwingState] = {}
-
-    def meshes_raw(self) -> list[Any]:
-        from fapa.sim.mjcf import visual_meshes
-
-        return visual_meshes(self.plant.model)
-
-    def body_meshes(self) -> list[Any]:
-        """One merged mesh per body, vertices in the body frame, for the recorder."""
-        from fapa.viz import BodyMesh
-
-        by_body: dict[int, list[Any]] = {}
-        for m in self.meshes_raw():
-            by_body.setdefault(m.body, []).append(m)
-        out = []
-        for body in self._mesh_bodies:
-            verts, faces, offset = [], [], 0
-            for m in by_body[body]:
-                rot = np.zeros(9)
-
-                mujoco.mju_quat2Mat(rot, np.asarray(m.quaternion, dtype=float))
-                verts.append(np.asarray(m.vertices) @ rot.reshape(3, 3).T + m.position)
-                faces.append(np.asarray(m.faces) + offset)
-                offset += len(m.vertices)
-            out.append(
-                BodyMesh(
-                    by_body[body][0].body_name,
-                    np.concatenate(verts),
-                    np.concatenate(faces),
-                    tuple(float(c) for c in by_body[body][0].rgba),  # type: ignore[arg-type]
-                )
-            )
-        return out
-
-    def measure_com(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.plant.measured_com()
-
-    def external_velocity_change(self) -> np.ndarray:
-        """Estimated CoM velocity change [m/s] that external forces caused over the last tick.
-
-        What the estimator's CoM velocity changed by beyond what the measured
-        contact forces and gravity explain (:class:`fapa.estimation.estimator.StateEstimator`),
-        horizontal, when it exceeds ``push_detection`` (a push; walking alone stays below
-        it), else zero.
-        """
-        dv = self.plant.estimator.last_unexplained.copy()
-        dv[2] = 0.0
-        return dv if float(np.linalg.norm(dv)) > self.push_detection else np.zeros(3)
-
-    def pushed_velocity(self) -> np.ndarray:
-        """The estimator's CoM velocity change of the last tick beyond contacts and gravity."""
-        return self.plant.estimator.last_unexplained.copy()
-
-    def step(self, command: Command, dt: float) -> None:
-        feet = {"left": command.left, "right": command.right}
-        swing = {"left": "right", "right": "left"}.get(command.support)
-        if command.support != self._support:
-            if swing is not None:
-                self.clearance.start(self._last.get(swing, feet[swing]))
-            elif self.clearance.gap > 0.005:
-                log.warning(
-                    "the swing sole reference landed %.1f mm short of the gait generator's "
-                    "(terrain clearance)",
-                    1e3 * self.clearance.gap,
-                )
-            self._support = command.support
-        self._last = feet
-        soles = {
-            side: (
-                self.clearance.step(s)
-                if side == swing
-                else SoleReference(s.position, s.yaw, s.velocity, s.yaw_rate)
-            )
-            for side, s in feet.items()
-        }
-        ref = WholeBodyReference(
-            com=command.com_now.com,
-            com_velocity=command.com_reference.com_velocity,
-            left=soles["left"],
-            right=soles["right"],
-            support=command.support,  # type: ignore[arg-type]
-            zmp=command.com_reference.zmp,
-        )
-        sol = self.plant.step(ref, dt)
-        self._errors = {"com": float(np.linalg.norm(sol.com_error))}
-        if swing is not None:
-            err = sol.left_error if swing == "left" else sol.right_error
-            self._errors["swing_foot"] = float(np.linalg.norm(err[:3]))
-
-    def failure(self) -> str | None:
-        return self.plant.fall_reason()
-
-    def annotate(self) -> dict[str, Any]:
-        left, right = self.plant.sole_poses()
-        cl, cr = self.plant.contact_forces()
-        pos, quat_wxyz = self.plant.body_poses()
-        idx = self._mesh_bodies
-        return {
-            "sole_measured": (
-                SoleFrame("left", left.position, left.yaw, cl.normal > 1.0),
-                SoleFrame("right", right.position, right.yaw, cr.normal > 1.0),
-            ),
-            "contact_forces": {"left": cl.force, "right": cr.force},
-            "tracking_error": dict(self._errors),
-            "body_positions": pos[idx],
-            "body_quaternions": quat_wxyz[idx][:, [1, 2, 3, 0]],
-        }

@@ -386,7 +386,10 @@ class SensorSuite:
     def _localization(self, t: float) -> Localization | None:
         if t + 1e-9 < self._next_loc:
             return None
-        self._next_loc = max(self._next_loc + self._loc_period, t + 0.5 * self._loc_period)
+        first = self._next_loc == -math.inf
+        self._next_loc = (t if first else self._next_loc) + self._loc_period
+        if self._next_loc <= t + 1e-9:  # reads were missed: the next period from now
+            self._next_loc = t + self._loc_period
         p, lay, b = self.params, self._layout, self._bias
         lag = self._lag["localization_position"]
         stamp, raw = self._samples[max(0, len(self._samples) - 1 - lag)]

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,11 @@ from fapa.model import lip_flow
 from fapa.mpc import LipState
 from fapa.sim.plant import Command
 from fapa.sim.push import Push
+from fapa.stabilizer import Passthrough, Stabilizer
+
+if TYPE_CHECKING:
+    from fapa.plan import Plan
+    from fapa.viz import BodyMesh
 
 
 @dataclass
@@ -36,10 +41,6 @@ class TemplatePlant:
     pushes: Sequence[Push] = ()
     mass: float = 1.0
     t: float = 0.0
-
-    def measure(self) -> LipState:
-        """The plant's state (exact for the template)."""
-        return self.state
 
     def step(self, zmp_velocity: np.ndarray, dt: float) -> None:
         """Advance by dt [s] with a constant ZMP velocity [m/s] and the active pushes."""
@@ -93,8 +94,23 @@ class TemplateRunPlant:
             return
         p.step(command.zmp_velocity, dt)
 
+    def stabilizer(self, eta: float, dt: float) -> Stabilizer:
+        return Passthrough()
+
     def failure(self) -> str | None:
         return None
 
+    def steps_taken(self, plan: Plan, t: float) -> int:
+        return plan.executed(t) - 2
+
     def annotate(self) -> dict[str, Any]:
         return {}
+
+    def timing(self) -> dict[str, float]:
+        return {}
+
+    def meshes(self) -> list[BodyMesh]:
+        return []
+
+    def estimation(self) -> dict[str, Any] | None:
+        return None

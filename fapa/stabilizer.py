@@ -1,0 +1,157 @@
+"""Stabilizer between IS-MPC and the kinematic controller: the reference pendulum the body tracks.
+
+IS-MPC and FAPA run on the estimated CoM state (:func:`gait_state`). The
+kinematic controller of a position-controlled robot cannot be handed that
+estimate as its CoM reference: the commanded CoM velocity would then be the
+measured one plus the MPC's correction, a unit-gain loop through the lag of
+the servos, and Talos fell within 2 s that way even with ideal sensors.
+It tracks a reference pendulum instead: the LIP integrated with the ZMP
+velocity IS-MPC computes, whose state is pulled each tick toward the
+estimate (DCM feedback with gain ``dcm_gain``), held within ``dcm_bound`` of
+the estimated capture point, and given at once the CoM velocity change the
+estimator attributes to a push. On the template plant the reference is the
+state itself (:class:`Passthrough`).
+
+The vertical CoM of a position-controlled robot is the kinematic controller's
+to track: IS-MPC's z axis starts from the reference, the horizontal axes from
+the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Protocol
+
+import numpy as np
+
+from fapa.errors import InputError, RobotError
+from fapa.mpc import LipState
+
+
+class Stabilizer(Protocol):
+    """Turns the estimate into the reference state the body tracks."""
+
+    def reference(
+        self, predicted: LipState, com: np.ndarray, velocity: np.ndarray, pushed: np.ndarray
+    ) -> LipState:
+        """The reference at this tick.
+
+        Args:
+            predicted: the reference integrated over the last tick (its ZMP is kept).
+            com: estimated CoM position (3,) [m].
+            velocity: estimated CoM velocity (3,) [m/s].
+            pushed: CoM velocity change (3,) [m/s] attributed to a push over the last tick.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class Passthrough:
+    """The reference is the measured state (the template plant: exact, nothing to track)."""
+
+    def reference(
+        self, predicted: LipState, com: np.ndarray, velocity: np.ndarray, pushed: np.ndarray
+    ) -> LipState:
+        return LipState(np.array(com, float), np.array(velocity, float), predicted.zmp.copy())
+
+
+@dataclass(frozen=True)
+class StabilizerGains:
+    """Gains of :class:`DcmStabilizer` (``[stabilizer]`` of ``robot.toml``).
+
+    Attributes:
+        dcm_gain: rate at which the reference is pulled toward the estimate [1/s].
+        dcm_bound: largest horizontal distance between the reference and the
+            estimated capture point [m].
+        push_threshold: horizontal CoM velocity change per tick, unexplained by
+            the contact forces, that counts as a push [m/s].
+    """
+
+    dcm_gain: float = 5.0
+    dcm_bound: float = 0.02
+    push_threshold: float = 0.02
+
+    @classmethod
+    def from_table(cls, table: dict[str, Any], where: str) -> StabilizerGains:
+        """Parse ``[stabilizer]``; every field optional, finite and > 0.
+
+        Raises:
+            RobotError: an unknown field or a bad value.
+        """
+        names = [f.name for f in fields(cls)]
+        values = {}
+        for key, raw in table.items():
+            if key not in names:
+                raise RobotError(f"{where}: unknown field {key!r}; known: {', '.join(names)}")
+            try:
+                v = float(raw)
+            except (TypeError, ValueError) as exc:
+                raise RobotError(f"{where}.{key}: expected a number, got {raw!r}") from exc
+            if not (math.isfinite(v) and v > 0.0):
+                raise RobotError(f"{where}.{key}: expected a finite number > 0, got {raw!r}")
+            values[key] = v
+        return cls(**values)
+
+
+def stabilizer_gains(robot_extra: dict[str, Any], robot_name: str) -> StabilizerGains:
+    """The stabilizer gains of a robot from its ``robot.toml`` (defaults where absent)."""
+    table = robot_extra.get("stabilizer", {})
+    if not isinstance(table, dict):
+        raise RobotError(f"robots/{robot_name}/robot.toml [stabilizer] must be a table")
+    return StabilizerGains.from_table(table, f"robots/{robot_name}/robot.toml [stabilizer]")
+
+
+@dataclass(frozen=True)
+class DcmStabilizer:
+    """The reference pendulum pulled toward the estimated DCM (see the module docstring).
+
+    Attributes:
+        eta: LIP natural frequency η [1/s].
+        gains: feedback gains.
+        dt: control period [s].
+    """
+
+    eta: float
+    gains: StabilizerGains
+    dt: float
+
+    def __post_init__(self) -> None:
+        if not (self.eta > 0 and self.dt > 0):
+            raise InputError(f"stabilizer needs eta > 0 and dt > 0, got {self.eta}, {self.dt}")
+        if not 0.0 < self.gains.dcm_gain * self.dt <= 1.0:
+            raise InputError(
+                f"stabilizer dcm_gain × dt must be in (0, 1], got {self.gains.dcm_gain * self.dt}"
+            )
+
+    def reference(
+        self, predicted: LipState, com: np.ndarray, velocity: np.ndarray, pushed: np.ndarray
+    ) -> LipState:
+        c_pred = np.asarray(predicted.com, dtype=float)
+        v_pred = np.asarray(predicted.com_velocity, dtype=float)
+        kick = np.array([pushed[0], pushed[1], 0.0])
+        if float(np.linalg.norm(kick)) > self.gains.push_threshold:
+            v_pred = v_pred + kick  # a push: taken in at once and in full
+        com = np.asarray(com, dtype=float)
+        velocity = np.asarray(velocity, dtype=float)
+        g = np.array([1.0, 1.0, 0.0]) * (self.gains.dcm_gain * self.dt)
+        c = c_pred + g * (com - c_pred)  # horizontal only: the vertical is the
+        v = v_pred + g * (velocity - v_pred)  # kinematic controller's (module docstring)
+        dcm_error = (c[:2] - com[:2]) + (v[:2] - velocity[:2]) / self.eta
+        distance = float(np.linalg.norm(dcm_error))
+        bound = self.gains.dcm_bound
+        if distance > bound:
+            # shrink the horizontal disagreement (position and velocity alike)
+            # until the capture points are dcm_bound apart
+            keep = bound / distance
+            c[:2] = com[:2] + keep * (c[:2] - com[:2])
+            v[:2] = velocity[:2] + keep * (v[:2] - velocity[:2])
+        return LipState(c, v, predicted.zmp.copy())
+
+
+def gait_state(com: np.ndarray, velocity: np.ndarray, reference: LipState) -> LipState:
+    """The state IS-MPC and FAPA start from: the estimate horizontally, the reference in z."""
+    c = np.array(com, dtype=float)
+    v = np.array(velocity, dtype=float)
+    c[2], v[2] = reference.com[2], reference.com_velocity[2]
+    return LipState(c, v, reference.zmp.copy())

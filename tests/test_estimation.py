@@ -1,0 +1,137 @@
+"""The estimator: from the sensors only, it tracks the simulation's truth within stated bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fapa.estimation.contact import ContactDetector
+from fapa.estimation.filters import AxisKalman, constant_acceleration, with_disturbance
+from fapa.kinematics import SoleReference, WholeBodyReference
+from fapa.robot import load_robot
+from fapa.run import RunConfig, run
+from fapa.sim.fullbody import FullBodyPlant
+
+LEFT = SoleReference(np.array([0.0, 0.1, 0.0]))
+RIGHT = SoleReference(np.array([0.0, -0.1, 0.0]))
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return load_robot("talos")
+
+
+def test_contact_has_hysteresis():
+    det = ContactDetector(on=100.0, off=30.0, state=[False, True])
+    assert det.update(np.array([80.0, 40.0])) == (False, True)
+    assert det.update(np.array([120.0, 20.0])) == (True, False)
+    assert det.update(np.array([50.0, 80.0])) == (True, False)
+
+
+def test_the_kalman_filter_tracks_a_constant_acceleration_from_noisy_positions():
+    rng = np.random.default_rng(0)
+    F, Q = constant_acceleration(DT, 0.01)
+    kf = AxisKalman(F, Q, np.diag([1.0, 1.0]))
+    acc = np.array([0.3, -0.2, 0.1])
+    p, v = np.zeros(3), np.array([0.1, 0.0, 0.0])
+    for _ in range(300):
+        p, v = p + v * DT + 0.5 * acc * DT**2, v + acc * DT
+        kf.predict(np.vstack([0.5 * DT * DT * acc, DT * acc]))
+        kf.update(0, p + rng.normal(0, 0.002, 3), 0.002**2)
+    np.testing.assert_allclose(kf.x[1], v, atol=0.01)
+
+
+def test_an_unknown_constant_acceleration_is_identified():
+    F, Q = with_disturbance(DT, 0.01, 1.0)
+    kf = AxisKalman(F, Q, np.diag([1e-6, 1e-4, 1.0]))
+    d = np.array([0.5, 0.0, -0.2])
+    p, v = np.zeros(3), np.zeros(3)
+    for _ in range(300):
+        p, v = p + v * DT + 0.5 * d * DT**2, v + d * DT
+        kf.predict()
+        kf.update(0, p, 1e-6)
+    np.testing.assert_allclose(kf.x[2], d, atol=0.02)
+
+
+def test_standing_still_the_estimate_matches_the_truth(talos):
+    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=3)
+    com0 = plant.true_com()[0]
+    ref = WholeBodyReference(com=com0, com_velocity=np.zeros(3), left=LEFT, right=RIGHT)
+    for _ in range(100):
+        plant.step(ref, DT)
+    c, v = plant.true_com()
+    ce, ve = plant.measured_com()
+    assert np.linalg.norm(ce - c) < 0.004  # encoder and IMU biases: a few mm
+    assert np.linalg.norm(ve - v) < 0.02
+    assert plant.estimate.contacts == (True, True)
+
+
+def test_on_a_short_noisy_walk_the_estimate_tracks_the_truth():
+    s = run(RunConfig(scene="empty", plant="talos", duration=4.0, sensing="noisy")).summary
+    assert s["outcome"] == "completed", s["reason"]
+    est = s["estimation"]
+    assert est["sensing"] == "noisy"
+    assert est["capture_point_m"]["p95"] < 0.006
+    assert est["com_m"]["p95"] < 0.004
+    assert est["com_velocity_mps"]["p95"] < 0.04
+    # touchdowns sensed by the ankle force/torque sensors, one per planned step begun
+    assert s["steps_taken"] >= 2
+
+
+# fields of the simulation a robot cannot measure: the controller must never read them
+_FORBIDDEN = (
+    "qpos",
+    "qvel",
+    "qacc",
+    "cfrc_ext",
+    "cfrc_int",
+    "xfrc_applied",
+    "xpos",
+    "xquat",
+    "xipos",
+    "ximat",
+    "xmat",
+    "subtree_com",
+    "cvel",
+    "site_xpos",
+    "site_xmat",
+    "sensordata",
+    "qfrc_constraint",
+    "efc_force",
+)
+
+
+def _corrupting(plant: FullBodyPlant):
+    control = plant.control
+
+    def corrupted(ref, dt):
+        data = plant.data
+        saved = {name: getattr(data, name).copy() for name in _FORBIDDEN}
+        for name in _FORBIDDEN:
+            getattr(data, name)[...] = 1e6
+        for c in data.contact:
+            c.pos[:] = 1e6
+        try:
+            return control(ref, dt)
+        finally:
+            for name, value in saved.items():
+                getattr(data, name)[...] = value
+
+    plant.control = corrupted  # type: ignore[method-assign]
+
+
+def test_the_controller_reads_the_sensors_only(talos):
+    """Garbage in every simulator field between physics and control changes no command."""
+    a = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=7)
+    b = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=7)
+    _corrupting(b)
+    com0 = a.true_com()[0]
+    for k in range(60):
+        shift = np.array([0.0, 0.03 * np.sin(k * DT * 3.0), 0.0])
+        ref = WholeBodyReference(com=com0 + shift, com_velocity=np.zeros(3), left=LEFT, right=RIGHT)
+        a.step(ref, DT)
+        b.step(ref, DT)
+        np.testing.assert_array_equal(a.data.ctrl, b.data.ctrl)
+    np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
+    assert np.abs(a.data.qpos[:3] - b.data.qpos[:3]).max() == 0.0
