@@ -7,11 +7,12 @@ the paper are their differences, Ẋ_z = Z⁻¹ (X − z x_z^k). In these variab
 * the ZMP constraints (3)–(7) are plain bounds X_mc ± d/2,
 * the cost (10), ‖Ẋ_z‖² + β ‖X − X_mc‖², has a constant tridiagonal Hessian,
 * the stability constraint (8) is one constant row, w·(X − z x_z^k) = x_u^k + b^k,
-  with w = sᵀ Z⁻¹ > 0 (DESIGN.md §2),
+  with w = sᵀ Z⁻¹ > 0 (docs/ismpc.md),
 
 so only the gradient, the bounds and one right-hand side change per tick. The
-three axes are three small QPs solved by proxsuite, each warm-started from its
-previous solution. Because w > 0, the QP is feasible if and only if
+three axes are three small QPs, solved by an exact active-set method on this
+structure (the default) or by proxsuite, each warm-started from its previous
+solution. Because w > 0, the QP is feasible if and only if
 w·(X^m − z x_z) ≤ x_u + b ≤ w·(X^M − z x_z) (eq. (9)): :func:`feasibility`.
 """
 
@@ -188,7 +189,7 @@ class MpcResult:
     """Outcome of one IS-MPC solve.
 
     Attributes:
-        found: proxsuite solved all three axis QPs.
+        found: all three axis QPs were solved exactly.
         status: per-axis solver status names.
         zmp_velocity: first ZMP velocity ṗ_z^k (3,) [m/s], world frame (zeros if not found).
         zmp_prediction: (C, 3) predicted ZMP [m], world frame.
@@ -228,7 +229,7 @@ class StabilityRow:
 
 
 def stability_row(params: MpcParams) -> StabilityRow:
-    """The vectors s and w of DESIGN.md §2 for the given parameters."""
+    """The vectors s and w of the stability constraint (docs/ismpc.md) for these parameters."""
     lam = math.exp(-params.eta * params.dt)
     s = lam ** np.arange(params.P) * (1.0 - lam) / params.eta
     c = params.C

@@ -44,7 +44,7 @@ log = logging.getLogger(__name__)
 
 PUSH_WINDOW = 0.1
 """Time after a push's end over which its estimated velocity change is summed [s]."""
-OUTCOMES = ("completed", "infeasible", "fell", "error")
+OUTCOMES = ("completed", "infeasible", "fell", "off-plan", "error")
 ADAPT_MODES = ("none", "f-fapa", "v-fapa")
 
 
@@ -228,6 +228,9 @@ def _run(
                 break
         else:  # no break: the run lasted its whole duration
             t = n_ticks * params.dt
+            off = walk.plant.off_plan(walk.plan) if t >= plan.duration - 1e-9 else None
+            if off is not None:
+                walk.outcome, walk.reason = "off-plan", f"at the end of the plan {off}"
     except FapaError as exc:
         walk.outcome, walk.reason = "error", f"{type(exc).__name__}: {exc}"
         log.exception("run failed")

@@ -83,7 +83,7 @@ def _proxsuite_feasible(problem, params):
 def test_the_stability_row_is_positive_so_the_feasibility_region_is_an_interval(params):
     row = stability_row(params)
     assert np.all(row.w > 0)
-    # Σ w = s_0 / δ: the telescoping sum of DESIGN.md §2.
+    # Σ w = s_0 / δ: the telescoping sum of docs/ismpc.md.
     assert np.isclose(row.w.sum(), row.s[0] / params.dt)
 
 

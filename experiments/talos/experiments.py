@@ -1,6 +1,10 @@
 """Full-body Talos experiments: scenes × adaptation modes, the paper's pushes,
 tolerated pushes beside the template's, and the real-time split.
 
+Talos runs with noisy sensors (the default) and is judged by the physics: a run
+survives when Talos has not fallen. The template runs with Talos' own gait
+parameters (``robot="talos"``: η 3.40 s⁻¹, its kinematic region and sole).
+
     python experiments/talos/experiments.py [--only scenes|pushes|bisect|realtime]
 
 Writes experiments/talos/results.md (and prints every figure).
@@ -45,8 +49,9 @@ def landing_errors(res: RunResult) -> tuple[float, float]:
 
 def scenes() -> list[str]:
     rows = [
-        "| scene | adapt | outcome | steps | landing error max / mean [mm] | CoM tracking max [mm] | RTF |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| scene | adapt | outcome | steps | landing error max / mean [mm] | CoM tracking max [mm] "
+        "| capture-point estimate error p95 [mm] | MPC infeasible ticks | RTF |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for scene in SCENES:
         for mode in MODES:
@@ -56,7 +61,9 @@ def scenes() -> list[str]:
             com = max(t.tracking_error.get("com", 0.0) for t in res.ticks)
             rows.append(
                 f"| {scene} | {mode} | {s['outcome']} | {s['steps_taken']}/{s['steps_planned']} | "
-                f"{1e3 * mx:.1f} / {1e3 * mean:.1f} | {1e3 * com:.1f} | {s['real_time_factor']} |"
+                f"{1e3 * mx:.1f} / {1e3 * mean:.1f} | {1e3 * com:.1f} | "
+                f"{1e3 * s['estimation']['capture_point_m']['p95']:.1f} | {s['mpc']['infeasible']} | "
+                f"{s['real_time_factor']} |"
             )
             print(rows[-1])
     return rows
@@ -64,16 +71,18 @@ def scenes() -> list[str]:
 
 def pushes() -> list[str]:
     rows = [
-        "| scene | adapt | push | template | Talos | impulse [N·s] | Δv measured / expected [m/s] |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| scene | adapt | push | template (Talos' gait) | Talos | Talos MPC infeasible ticks "
+        "| impulse [N·s] | Δv estimated / true [m/s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for scene, mode, a in PAPER:
         push = make_push(4.5, a, DIRECTION)
-        tmpl = run(RunConfig(scene=scene, adapt=mode, pushes=(push,))).summary
+        tmpl = run(RunConfig(scene=scene, robot="talos", adapt=mode, pushes=(push,))).summary
         tal = run(RunConfig(scene=scene, plant="talos", adapt=mode, pushes=(push,))).summary
         p = tal["pushes"][0]
         rows.append(
             f"| {scene} | {mode} | {a} m/s² at 4.5 s, (−2, −1, 0) | {tmpl['outcome']} | {tal['outcome']} | "
+            f"{tal['mpc']['infeasible']} | "
             f"{p['impulse_Ns']:.2f} | {p['dv_estimated_along_mps']:.3f} / {p['dv_expected_mps']:.3f} |"
         )
         print(rows[-1])
@@ -82,7 +91,10 @@ def pushes() -> list[str]:
 
 def _survives(plant: str, scene: str, mode: str, a: float) -> bool:
     push = make_push(4.5, a, DIRECTION)
-    s = run(RunConfig(scene=scene, plant=plant, adapt=mode, pushes=(push,), duration=8.0)).summary
+    cfg = RunConfig(
+        scene=scene, plant=plant, robot="talos", adapt=mode, pushes=(push,), duration=7.5
+    )
+    s = run(cfg).summary
     return s["outcome"] == "completed"
 
 
@@ -104,7 +116,7 @@ def bisect() -> list[str]:
         "| scene | adapt | template [m/s²] | Talos [m/s²] | Talos / template |",
         "| --- | --- | --- | --- | --- |",
     ]
-    for scene in ("empty", "two-patches"):
+    for scene in ("two-patches",):
         for mode in MODES:
             a_t = _bisect("template", scene, mode)
             a_r = _bisect("talos", scene, mode)
@@ -116,8 +128,8 @@ def bisect() -> list[str]:
 
 def realtime() -> list[str]:
     rows = [
-        "| run | RTF | MPC | FAPA | IK | mj_step | recording | tick total [ms] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| run | RTF | MPC | FAPA | IK | mj_step | estimation | recording | tick total [ms] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     from fapa.cli import DEFAULT_PUSHES
     from fapa.sim.push import parse_push
@@ -139,6 +151,7 @@ def realtime() -> list[str]:
             rows.append(
                 f"| {label}{', recording' if record else ''} | {s['real_time_factor']} | {tm['mpc']:.2f} | "
                 f"{tm['fapa']:.2f} | {tm.get('plant.ik', 0):.2f} | {tm.get('plant.mj_step', 0):.2f} | "
+                f"{tm.get('plant.estimation', 0):.2f} | "
                 f"{tm['recording']:.2f} | {total:.2f} |"
             )
             print(rows[-1])
@@ -159,7 +172,9 @@ def main() -> None:
             "## Largest tolerated push, template vs Talos",
             "",
             "Push at 4.5 s for 0.01 s in direction (−2, −1, 0), bisection on [0, 40] m/s² to 0.25; "
-            "survived = no infeasible IS-MPC tick and no fall until 8 s.",
+            "survived: the template has no infeasible IS-MPC tick until 7.5 s, Talos has not "
+            "fallen by 7.5 s (its MPC carries infeasible ticks through). The template uses "
+            "Talos' gait parameters. `empty` in 9 directions: experiments/sweeps/results/talos*.",
             "",
             *bisect(),
             "",

@@ -34,6 +34,8 @@ from fapa.viz import BodyMesh
 
 log = logging.getLogger(__name__)
 
+LANDED = (0.05, 0.15)
+"""Largest distance [m] and yaw error [rad] of a sole from its last footstep in a completed run."""
 _SWING_OF: dict[str, str] = {"left": "right", "right": "left"}
 _SUPPORTS: dict[str, Support] = {"double": "double", "left": "left", "right": "right"}
 
@@ -109,6 +111,19 @@ class FullBodyRunPlant:
 
     def failure(self) -> str | None:
         return self.plant.fall_reason()
+
+    def off_plan(self, plan: Plan) -> str | None:
+        """Both soles on the last two footsteps (within ``LANDED``) and both loaded (truth)."""
+        poses = dict(zip(("left", "right"), self.plant.sole_poses(), strict=True))
+        loads = dict(zip(("left", "right"), self.plant.contact_forces(), strict=True))
+        for f in plan.steps[-2:]:
+            pose = poses[f.side]
+            miss = float(np.linalg.norm(pose.position - f.position))
+            if miss > LANDED[0] or abs(pose.yaw - f.theta) > LANDED[1]:
+                return f"the {f.side} sole ended {miss:.3f} m from its last footstep"
+            if loads[f.side].normal <= 0.0:
+                return f"the {f.side} sole is not on the ground at the end"
+        return None
 
     def steps_taken(self, plan: Plan, t: float) -> int:
         """Touchdowns sensed by the ankle force/torque sensors."""

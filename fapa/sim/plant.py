@@ -68,6 +68,10 @@ class Plant(Protocol):
         """Why the robot fell, if it did."""
         ...
 
+    def off_plan(self, plan: Plan) -> str | None:
+        """At the plan's end: why the robot does not stand on its last two footsteps, if so."""
+        ...
+
     def steps_taken(self, plan: Plan, t: float) -> int:
         """Footsteps of the plan taken by time ``t`` [s] (touchdowns where they are sensed)."""
         ...

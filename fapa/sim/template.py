@@ -100,6 +100,9 @@ class TemplateRunPlant:
     def failure(self) -> str | None:
         return None
 
+    def off_plan(self, plan: Plan) -> str | None:
+        return None
+
     def steps_taken(self, plan: Plan, t: float) -> int:
         return plan.executed(t) - 2
 

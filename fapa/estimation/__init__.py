@@ -1,0 +1,1 @@
+"""State estimation from the robot's sensors: contacts, base, CoM."""
