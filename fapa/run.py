@@ -42,7 +42,7 @@ from fapa.world import World
 
 log = logging.getLogger(__name__)
 
-PUSH_WINDOW = 0.1
+PUSH_WINDOW = 0.2
 """Time after a push's end over which its estimated velocity change is summed [s]."""
 OUTCOMES = ("completed", "infeasible", "fell", "off-plan", "error")
 ADAPT_MODES = ("none", "f-fapa", "v-fapa")
@@ -331,7 +331,7 @@ class _Walk:
             return False
         pushed = self.plant.pushed_velocity()
         for i, p in enumerate(self.config.pushes):
-            if p.overlap(t, t + dt + PUSH_WINDOW) > 0.0:
+            if p.t < t + dt and t < p.t_end + PUSH_WINDOW:
                 # what the plant attributes to external forces, over the push
                 # and the PUSH_WINDOW after it (an estimator takes a while)
                 self.push_dv[i] += pushed

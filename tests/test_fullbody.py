@@ -375,9 +375,9 @@ def test_a_moderate_push_is_recovered_and_reported(talos):
     assert report["force_N"] == pytest.approx(talos.mass * 3.0, rel=1e-3)
     assert report["impulse_Ns"] == pytest.approx(talos.mass * 3.0 * 0.01, rel=1e-3)
     assert report["dv_expected_mps"] == pytest.approx(0.03)
-    # the estimator attributes about half of A·duration to the push (the kinematic
-    # correction takes in the rest as the CoM moves): a stated band, not a match
-    assert 0.4 * 0.03 < report["dv_estimated_along_mps"] < 1.1 * 0.03
+    # from the sensors, over the push and the 0.2 s after it: A·duration within the
+    # noise of 21 ticks of unexplained velocity change (≈ ±0.015 m/s)
+    assert abs(report["dv_estimated_along_mps"] - 0.03) < 0.015
 
 
 def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_without_it_talos_falls(talos):
@@ -399,7 +399,7 @@ def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_without_it_talos_f
     assert s["fapa"]["adaptations"] >= 1
     (report,) = s["pushes"]
     assert report["impulse_Ns"] == pytest.approx(talos.mass * 0.156, rel=1e-3)
-    assert 0.4 * 0.156 < report["dv_estimated_along_mps"] < 1.1 * 0.156
+    assert 0.85 * 0.156 < report["dv_estimated_along_mps"] < 1.15 * 0.156
 
 
 def test_the_estimator_attributes_a_push_to_external_forces(talos):
@@ -426,8 +426,9 @@ def test_the_estimator_attributes_a_push_to_external_forces(talos):
             quiet = max(quiet, float(np.linalg.norm(dv[:2])))  # as the stabilizer tests it
     # from the sensors only: most of the push's 0.1 m/s along x, little across, and
     # standing still alone stays below the push-detection threshold
-    assert 0.05 < measured[0] < 0.11
-    assert abs(measured[1]) < 0.2 * measured[0]
+    # (25 ticks summed: each carries a few mm/s of noise, ≈ 0.015 m/s over the window)
+    assert 0.07 < measured[0] < 0.13
+    assert abs(measured[1]) < 0.03
     assert quiet < stabilizer_gains(talos.extra, talos.name).push_threshold
 
 

@@ -19,7 +19,6 @@ sensors, with neither). Values per robot: ``[sensing]`` of ``robot.toml``.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, fields
 from typing import Any, Literal, get_args
 
@@ -306,7 +305,10 @@ class SensorSuite:
             )
         }
         depth = max(self._lag.values()) + self._per_tick + 1
-        self._samples: deque[tuple[float, np.ndarray]] = deque(maxlen=depth)
+        # ring buffer of (time, sensordata) rows, newest at index self._count - 1 (mod depth)
+        self._times = np.zeros(depth)
+        self._rows = np.zeros((depth, model.nsensordata))
+        self._count = 0
         self._rng = np.random.default_rng(seed)
         nu = len(self._layout.q)
         rng = self._rng
@@ -327,22 +329,29 @@ class SensorSuite:
 
     def sample(self, data: mujoco.MjData) -> None:
         """Store the sensors of the physics step just taken (call after every ``mj_step``)."""
+        i = self._count % len(self._times)
         # mj_step evaluates the sensors at the start of the step it integrates
-        self._samples.append((float(data.time) - self._h, data.sensordata.copy()))
+        self._times[i] = float(data.time) - self._h
+        self._rows[i] = data.sensordata
+        self._count += 1
+
+    def _index(self, lag: int) -> int:
+        """Ring index of the sample ``lag`` steps before the newest (the oldest kept at most)."""
+        lag = min(lag, self._count - 1, len(self._times) - 1)
+        return (self._count - 1 - lag) % len(self._times)
 
     def _at(self, lag: int) -> np.ndarray:
-        return self._samples[max(0, len(self._samples) - 1 - lag)][1]
+        return self._rows[self._index(lag)]
 
     def _mean(self, lag: int, index: slice) -> np.ndarray:
-        n = len(self._samples)
-        rows = [
-            self._samples[i][1][index] for i in range(max(0, n - lag - self._per_tick), n - lag)
-        ]
-        return np.mean(rows, axis=0) if rows else self._samples[-1][1][index]
+        lag = min(lag, self._count - 1, len(self._times) - 1)
+        n = max(1, min(self._per_tick, self._count - lag))
+        rows = [(self._count - 1 - lag - k) % len(self._times) for k in range(n)]
+        return self._rows[rows, index].mean(axis=0)
 
     def read(self, t: float) -> SensorReadings:
         """The readings at control time ``t`` [s] (from the samples taken so far)."""
-        if not self._samples:
+        if self._count == 0:
             raise RobotError("no sensor sample yet: call sample() after a physics step")
         lay, p, lag, b, rng = self._layout, self.params, self._lag, self._bias, self._rng
         nu = len(lay.q)
@@ -392,7 +401,8 @@ class SensorSuite:
             self._next_loc = t + self._loc_period
         p, lay, b = self.params, self._layout, self._bias
         lag = self._lag["localization_position"]
-        stamp, raw = self._samples[max(0, len(self._samples) - 1 - lag)]
+        i = self._index(lag)
+        stamp, raw = float(self._times[i]), self._rows[i]
         pos = (
             raw[lay.loc_pos]
             + b["loc_pos"]
