@@ -35,7 +35,7 @@ def main() -> None:
             for _ in range(args.repeat):
                 with tempfile.TemporaryDirectory() as tmp:
                     rrd = Path(tmp) / "bench.rrd" if record else None
-                    s = run(RunConfig(scene=args.scene, mpc_backend=backend, rrd=rrd)).summary
+                    s = run(RunConfig(scene=args.scene, mpc_solver=backend, rrd=rrd)).summary
                 assert s["outcome"] == "completed", s["reason"]
                 ms = s["mpc"]["solve_ms"]
                 meds.append(ms["median"])

@@ -164,7 +164,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         duration=args.duration,
         rrd=rrd,
         summary=args.summary,
-        mpc_backend=args.mpc_solver,
+        mpc_solver=args.mpc_solver,
         sensing=args.sensing,  # checked by run.check_config
         seed=args.seed,
         stop_on_infeasible=True if args.stop_on_infeasible else None,

@@ -23,6 +23,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
+from typing import Literal, get_args
 
 import numpy as np
 import proxsuite
@@ -550,8 +551,9 @@ class _AxisSolver:
     initialized: bool = False
 
 
-BACKENDS = ("structured", "proxsuite")
-"""IS-MPC QP backends: the exact structured active-set solver (default, with
+MpcSolver = Literal["structured", "proxsuite"]
+MPC_SOLVERS: tuple[str, ...] = get_args(MpcSolver)
+"""IS-MPC QP solvers: the exact structured active-set solver (default, with
 proxsuite as its fallback) or proxsuite alone."""
 
 
@@ -564,13 +566,13 @@ class IsMpc:
 
     Attributes:
         params: the IS-MPC parameters.
-        backend: ``"structured"`` (exact active-set solver exploiting the
+        solver: ``"structured"`` (exact active-set solver exploiting the
             constant tridiagonal Hessian; proxsuite when it does not settle) or
             ``"proxsuite"`` (proxsuite dense with box constraints only).
     """
 
     params: MpcParams
-    backend: str = "structured"
+    solver: MpcSolver = "structured"
     row: StabilityRow = field(init=False)
     fallbacks: int = field(init=False, default=0)
     _axes: list[_AxisSolver] = field(init=False, repr=False)
@@ -581,9 +583,9 @@ class IsMpc:
     _active: np.ndarray | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
-        if self.backend not in BACKENDS:
+        if self.solver not in MPC_SOLVERS:
             raise InputError(
-                f"unknown IS-MPC backend {self.backend!r}; available: {', '.join(BACKENDS)}"
+                f"unknown IS-MPC solver {self.solver!r}; available: {', '.join(MPC_SOLVERS)}"
             )
         self.row = stability_row(self.params)
         self._H = hessian(self.params)
@@ -641,7 +643,7 @@ class IsMpc:
     def solve(self, problem: MpcProblem, relax: bool = False) -> MpcResult:
         """Solve the three axis QPs of ``problem``; never raises on solver failure.
 
-        With the structured backend an axis whose state lies outside the exact
+        With the structured solver an axis whose state lies outside the exact
         feasibility region (9) is reported infeasible without a solve. With
         ``relax``, an infeasible problem is solved again with the stability
         constraint (8) moved to the nearest value that the ZMP bounds allow
@@ -667,7 +669,7 @@ class IsMpc:
         iters: list[int] = []
         xs = np.zeros((self.params.C, 3))
         found = True
-        if self.backend == "structured":
+        if self.solver == "structured":
             margins = problem.feasibility.margins
             if np.any(margins < -1e-9):
                 # Eq. (9) is exact: no solve can succeed.
@@ -696,7 +698,7 @@ class IsMpc:
                     self._active = None
                     self.fallbacks += 1
                     log.debug("structured IS-MPC solver did not settle; using proxsuite")
-        if self.backend == "proxsuite" or (found and not statuses):
+        if self.solver == "proxsuite" or (found and not statuses):
             for i in range(len(AXES)):
                 status, it, x = self._solve_proxsuite(i, problem)
                 statuses.append(status)

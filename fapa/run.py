@@ -28,7 +28,7 @@ from threadpoolctl import threadpool_limits
 from fapa import atomic
 from fapa.adaptation import AdaptationLoop
 from fapa.errors import FapaError, InputError
-from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult
+from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolver
 from fapa.plan import Plan
 from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import load_scene
@@ -63,7 +63,7 @@ class RunConfig:
         duration: stop after this sim time [s]; default: the plan's end.
         rrd: write a rerun recording here.
         summary: write the summary JSON here.
-        mpc_backend: IS-MPC QP backend (see :data:`fapa.mpc.BACKENDS`).
+        mpc_solver: IS-MPC QP solver (see :data:`fapa.mpc.MPC_SOLVERS`).
         sensing: ``"noisy"`` or ``"ideal"`` sensors of a full-body plant.
         seed: seed of the sensor noise.
         stop_on_infeasible: end the run at the first infeasible IS-MPC QP (the
@@ -80,7 +80,7 @@ class RunConfig:
     duration: float | None = None
     rrd: Path | None = None
     summary: Path | None = None
-    mpc_backend: str = "structured"
+    mpc_solver: MpcSolver = "structured"
     sensing: Sensing = "noisy"
     seed: int = 0
     stop_on_infeasible: bool | None = None
@@ -272,7 +272,7 @@ class _Walk:
         self.plan = self.candidate = plan
         self.adaptation, self.recorder = adaptation, recorder
         self.keep_ticks, self.on_tick = keep_ticks, on_tick
-        self.mpc = IsMpc(params, backend=config.mpc_backend)
+        self.mpc = IsMpc(params, solver=config.mpc_solver)
         self.stabilizer = plant.stabilizer(params.eta, params.dt)
         com0, _ = plant.measure_com()
         self.reference = LipState(com0, np.zeros(3), plan.anchor(0).copy())
@@ -422,7 +422,7 @@ def _summary(
         "steps_planned": len(walk.candidate.steps) - 2,
         "steps_taken": walk.plant.steps_taken(walk.plan, t),
         "mpc": {
-            "backend": config.mpc_backend,
+            "solver": config.mpc_solver,
             "solves": len(walk.solve_ms),
             "infeasible": walk.infeasible,
             "first_infeasible_s": walk.first_infeasible,

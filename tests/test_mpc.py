@@ -108,10 +108,10 @@ def test_proposition_1_is_exact_eq_9_holds_iff_proxsuite_finds_the_qp_feasible(t
 
 def test_the_structured_backend_and_proxsuite_give_the_same_solutions(template, params):
     rng = np.random.default_rng(3)
-    structured = IsMpc(params, backend="structured")
-    prox = IsMpc(params, backend="proxsuite")
+    structured = IsMpc(params, solver="structured")
+    prox = IsMpc(params, solver="proxsuite")
     prox_tight = IsMpc(
-        MpcParams.for_robot(template, eps_abs=1e-9, max_iter=300), backend="proxsuite"
+        MpcParams.for_robot(template, eps_abs=1e-9, max_iter=300), solver="proxsuite"
     )
     compared = 0
     for _ in range(40):
@@ -160,7 +160,7 @@ def test_an_infeasible_problem_is_reported_not_used(template, params):
     box = plan.anchor(0)
     state = LipState(box + [0, 0, params.rest_height], np.array([1.5, 0.0, 0.0]), box.copy())
     for backend in ("structured", "proxsuite"):
-        res = IsMpc(params, backend=backend).solve(build_problem(state, plan, 0.0, params))
+        res = IsMpc(params, solver=backend).solve(build_problem(state, plan, 0.0, params))
         assert not res.found
         assert "SOLVED" != res.status[0]
         assert np.all(res.zmp_velocity == 0)

@@ -69,7 +69,7 @@ def test_duration_stops_the_run_early():
         (RunConfig(robot="atlas"), "unknown robot 'atlas'; available:"),
         (RunConfig(adapt="magic"), "unknown adaptation 'magic'"),
         (RunConfig(duration=-1.0), "duration"),
-        (RunConfig(mpc_backend="osqp"), "unknown IS-MPC backend 'osqp'"),
+        (RunConfig(mpc_solver="osqp"), "unknown IS-MPC solver 'osqp'"),
     ],
 )
 def test_bad_configurations_are_refused_before_running(config, message):

@@ -13,7 +13,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from fapa.sweep.bisection import Bisection
 from fapa.sweep.spec import SweepSpec
 
 if TYPE_CHECKING:
+    from fapa.mpc import MpcSolver
     from fapa.plan import Plan
     from fapa.run import RunConfig
     from fapa.scene import Scene
@@ -40,7 +41,7 @@ class Case:
         robot: gait parameters used (resolved).
         adapt: adaptation mode.
         fapa_solver: FAPA solver name.
-        mpc_solver: IS-MPC backend.
+        mpc_solver: IS-MPC QP solver.
         direction: push direction, unit vector (3,).
         t_nominal: push time before the seed's offset [s].
         t_push: push start time [s].
@@ -119,7 +120,7 @@ class Case:
             pushes=(push,),
             duration=self.stop_time,
             rrd=rrd,
-            mpc_backend=self.mpc_solver,
+            mpc_solver=cast("MpcSolver", self.mpc_solver),  # checked by _check_names
         )
 
 
@@ -137,15 +138,15 @@ def seed_offset(seed: int, jitter: float) -> float:
 
 def _check_names(spec: SweepSpec) -> tuple[dict[str, str], dict[str, Scene]]:
     """Check the backend, plants, robot, modes and scenes: (robot per plant, scene per name)."""
-    from fapa.mpc import BACKENDS
+    from fapa.mpc import MPC_SOLVERS
     from fapa.run import RunConfig, check_config, resolve_robot
     from fapa.scene import load_scene
 
     name = spec.name
-    if spec.mpc_solver not in BACKENDS:
+    if spec.mpc_solver not in MPC_SOLVERS:
         raise InputError(
-            f"{name}: mpc_solver: unknown IS-MPC backend {spec.mpc_solver!r}; "
-            f"available: {', '.join(BACKENDS)}"
+            f"{name}: mpc_solver: unknown IS-MPC solver {spec.mpc_solver!r}; "
+            f"available: {', '.join(MPC_SOLVERS)}"
         )
     robots: dict[str, str] = {}
     for i, plant in enumerate(spec.plants):
@@ -215,7 +216,7 @@ def expand_cases(spec: SweepSpec) -> tuple[Case, ...]:
     Push times from phases use each scene's plan for the plant's robot.
 
     Raises:
-        InputError: unknown scene, plant, robot, mode or IS-MPC backend, a
+        InputError: unknown scene, plant, robot, mode or IS-MPC solver, a
             footstep index a plan does not have, or a push that does not end
             before the end of a scene's plan (the message names the field).
     """

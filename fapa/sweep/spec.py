@@ -75,7 +75,7 @@ class SweepSpec:
         rrd: write a recording per run.
         robot: gait parameters; None: each plant's.
         fapa_solver: FAPA solver name.
-        mpc_solver: IS-MPC backend.
+        mpc_solver: IS-MPC QP solver.
         description: one line.
         source: the spec's TOML text.
         name: the spec file's name (without folders).
