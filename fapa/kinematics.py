@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
 import mink
@@ -59,7 +59,8 @@ class PinocchioCentroidal:
 
     def __init__(self, model: mujoco.MjModel, robot: RobotParams) -> None:
         cfg = mjcf.model_config(robot)
-        self.model = pin.buildModelFromUrdf(str(mjcf.urdf_file(cfg)), pin.JointModelFreeFlyer())
+        # the URDF text of the MuJoCo model (with the sole links it may add)
+        self.model = pin.buildModelFromXML(mjcf.robot_urdf(cfg), pin.JointModelFreeFlyer())
         self.data = self.model.createData()
         free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         if len(free) != 1:
@@ -201,8 +202,9 @@ class WholeBodyGains:
         swing_weight: weight of the swing-sole task [1/m, 1/rad].
         base_weight: weight of the pelvis orientation task [1/rad].
         torso_weight: weight of the torso orientation task [1/rad].
-        leg_posture_weight: posture weight of the leg joints [1/rad].
-        upper_posture_weight: posture weight of the arm, head and torso joints [1/rad].
+        leg_posture_weight: posture weight of the leg joints (between the base
+            and a sole) [1/rad].
+        upper_posture_weight: posture weight of the other joints (arms, head, torso) [1/rad].
         damping: Levenberg-Marquardt damping of the QP [-].
         velocity_scale: fraction of the URDF joint velocity limits allowed [-].
     """
@@ -222,6 +224,26 @@ class WholeBodyGains:
     upper_posture_weight: float = 1.0
     damping: float = 1e-6
     velocity_scale: float = 1.0
+
+
+def robot_gains(robot: RobotParams) -> WholeBodyGains:
+    """The defaults with the robot's ``[controller]`` table of ``robot.toml`` over them.
+
+    Raises:
+        InputError: a field that is not one of :class:`WholeBodyGains` or not a number.
+    """
+    table = robot.extra.get("controller", {})
+    names = {f.name for f in fields(WholeBodyGains)}
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise InputError(
+            f"robots/{robot.name}/robot.toml [controller]: unknown field(s) {unknown}; "
+            f"expected some of {sorted(names)}"
+        )
+    try:
+        return WholeBodyGains(**{k: float(v) for k, v in table.items()})
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"robots/{robot.name}/robot.toml [controller]: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -309,7 +331,7 @@ class WholeBodyController:
     Args:
         model: MuJoCo model of the robot (from :func:`fapa.sim.mjcf.build_model`).
         robot: the robot's parameters (its ``[model]`` table names bodies and posture).
-        gains: feedback gains and task weights.
+        gains: feedback gains and task weights (default: :func:`robot_gains`).
         solver: a qpsolvers solver name (``daqp`` is the fastest here).
 
     Raises:
@@ -325,7 +347,7 @@ class WholeBodyController:
     ) -> None:
         self.model = model
         self.robot = robot
-        self.gains = gains if gains is not None else WholeBodyGains()
+        self.gains = gains if gains is not None else robot_gains(robot)
         self.solver = solver
         cfg = mjcf.model_config(robot)
         self.config = cfg
@@ -335,7 +357,7 @@ class WholeBodyController:
             self._left_site = model.site(mjcf.LEFT_SOLE_SITE).id
             self._right_site = model.site(mjcf.RIGHT_SOLE_SITE).id
             self._base_body = model.body(cfg.base_body).id
-            self._torso_body = model.body("torso_2_link").id
+            self._torso_body = model.body(cfg.torso_body).id
         except KeyError as exc:
             raise InputError(f"model lacks a body or site the controller needs: {exc}") from exc
         free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
@@ -344,12 +366,12 @@ class WholeBodyController:
         """Walking posture qpos (base part: the model's qpos0)."""
         g = self.gains
         upper = np.zeros(model.nv)
+        legs = self._chain_joints(cfg.left_sole_body) | self._chain_joints(cfg.right_sole_body)
         for j in range(model.njnt):
             if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
                 continue
-            name = model.joint(j).name
             upper[model.jnt_dofadr[j]] = (
-                g.leg_posture_weight if name.startswith("leg_") else g.upper_posture_weight
+                g.leg_posture_weight if j in legs else g.upper_posture_weight
             )
         self._posture_cost = upper
         self._com_cost = np.full(3, g.com_weight)
@@ -373,6 +395,17 @@ class WholeBodyController:
         self._jacr = np.zeros((3, model.nv))
 
     # -- helpers -------------------------------------------------------------------
+
+    def _chain_joints(self, body_name: str) -> set[int]:
+        """The joints between the base and a body (a leg: the base to a sole)."""
+        model = self.model
+        body = model.body(body_name).id
+        joints: set[int] = set()
+        while body > 0 and body != self._base_body:
+            start, count = model.body_jntadr[body], model.body_jntnum[body]
+            joints.update(range(start, start + count))
+            body = model.body_parentid[body]
+        return joints
 
     def walking_posture(self) -> np.ndarray:
         """The walking posture of ``robot.toml`` as a qpos (base from the model's qpos0)."""

@@ -5,7 +5,9 @@ copy kept in this repository). The build, in memory:
 
 1. mesh paths ``package://<pkg>/robots/<file>`` become plain relative names
    whose bytes are handed to MuJoCo as assets, so the generated model holds
-   neither ``package://`` nor absolute paths;
+   neither ``package://`` nor absolute paths; a URDF without sole links gets
+   them (``[model.sole_links]``: a fixed link at an offset from each ankle
+   link), in the text that Pinocchio parses too (:func:`robot_urdf`);
 2. a ``world`` link with a fixed joint to the base link is added, then the base
    body gets a free joint through :class:`mujoco.MjSpec` (the URDF importer
    would otherwise merge the root link into the world body);
@@ -96,6 +98,22 @@ class ServoGroup:
 
 
 @dataclass(frozen=True)
+class SoleLinks:
+    """Sole links added to a URDF that has none (``[model.sole_links]`` of ``robot.toml``).
+
+    Attributes:
+        left_parent: link the left sole link is fixed to (the foot's last link).
+        right_parent: link the right sole link is fixed to.
+        offset: sole frame origin in the parent link frame [m], (x, y, z), the
+            same on both sides: on the bottom plane of the foot, below the ankle.
+    """
+
+    left_parent: str
+    right_parent: str
+    offset: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     """Inputs of the MuJoCo model build (the ``[model]`` table of ``robot.toml``).
 
@@ -103,8 +121,10 @@ class ModelConfig:
         urdf: URDF file relative to example-robot-data's ``robots`` folder.
         srdf: SRDF file (reference postures) relative to the same folder.
         base_body: name of the floating base link.
+        torso_body: name of the link the controller keeps upright beside the base.
         left_sole_body: name of the left sole link (its frame on the sole).
         right_sole_body: name of the right sole link.
+        sole_links: the sole links to add when the URDF has none (else None).
         timestep: physics step [s].
         integrator: MuJoCo integrator name (``euler``, ``implicitfast``...).
         friction: sliding friction coefficient of soles and terrain [-].
@@ -123,8 +143,10 @@ class ModelConfig:
     urdf: str
     srdf: str
     base_body: str
+    torso_body: str
     left_sole_body: str
     right_sole_body: str
+    sole_links: SoleLinks | None
     timestep: float
     integrator: str
     friction: float
@@ -179,8 +201,11 @@ def model_config(robot: RobotParams) -> ModelConfig:
         exclude = tuple((str(a), str(b)) for a, b in table.get("exclude", []))
         posture = tuple((str(k), float(v)) for k, v in table.get("posture", {}).items())
         solref = tuple(float(v) for v in table.get("contact_solref", (0.02, 1.0)))
+        sole_links = _sole_links(table.get("sole_links"))
     except (KeyError, TypeError, ValueError) as exc:
-        raise RobotError(f"{where}: malformed servo/exclude/posture entry ({exc})") from exc
+        raise RobotError(
+            f"{where}: malformed servo/exclude/posture/sole_links entry ({exc})"
+        ) from exc
     if len(solref) != 2 or not solref[0] > 0 or not solref[1] > 0:
         raise RobotError(f"{where}: contact_solref must be [time constant, damping ratio] > 0")
     integrator = str(table.get("integrator", "implicitfast"))
@@ -193,8 +218,10 @@ def model_config(robot: RobotParams) -> ModelConfig:
         urdf=str(get("urdf")),
         srdf=str(table.get("srdf", "")),
         base_body=str(get("base_body")),
+        torso_body=str(get("torso_body")),
         left_sole_body=str(get("left_sole_body")),
         right_sole_body=str(get("right_sole_body")),
+        sole_links=sole_links,
         timestep=float(table.get("timestep", 0.002)),
         integrator=integrator,
         friction=float(table.get("friction", 1.0)),
@@ -210,6 +237,16 @@ def model_config(robot: RobotParams) -> ModelConfig:
     )
 
 
+def _sole_links(table: Any) -> SoleLinks | None:
+    if table is None:
+        return None
+    offset = tuple(float(v) for v in table["offset"])
+    if len(offset) != 3:
+        raise ValueError(f"sole_links.offset must be [x, y, z], got {table['offset']!r}")
+    x, y, z = offset
+    return SoleLinks(str(table["left_parent"]), str(table["right_parent"]), (x, y, z))
+
+
 _INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
 
 
@@ -218,11 +255,14 @@ def _integrator_enum(name: str) -> mujoco.mjtIntegrator | None:
     return getattr(mujoco.mjtIntegrator, key, None) if name in _INTEGRATORS else None
 
 
-def robots_data_dir() -> Path:
+def robots_data_dir(urdf: str = "") -> Path:
     """The ``robots`` folder of the installed example-robot-data package.
 
+    Args:
+        urdf: a file the folder must hold, relative to it (default: any folder).
+
     Raises:
-        RobotError: example-robot-data is not installed.
+        RobotError: example-robot-data is not installed or has no such file.
     """
     try:
         import example_robot_data
@@ -231,14 +271,16 @@ def robots_data_dir() -> Path:
             "example-robot-data is not installed (pip install example-robot-data)"
         ) from exc
     try:
-        return Path(example_robot_data.getModelPath("talos_data")).resolve()
-    except OSError as exc:  # pragma: no cover
-        raise RobotError(f"example-robot-data has no robots folder: {exc}") from exc
+        return Path(example_robot_data.getModelPath(urdf)).resolve()
+    except OSError as exc:
+        raise RobotError(
+            f"example-robot-data (>= 5.0) has no {urdf or 'robots folder'!r}: {exc}"
+        ) from exc
 
 
 def urdf_file(cfg: ModelConfig) -> Path:
     """Path of the robot's URDF in the installed example-robot-data package."""
-    path = robots_data_dir() / cfg.urdf
+    path = robots_data_dir(cfg.urdf) / cfg.urdf
     if not path.is_file():
         raise RobotError(f"URDF {cfg.urdf!r} not found in example-robot-data ({path.parent})")
     return path
@@ -247,14 +289,41 @@ def urdf_file(cfg: ModelConfig) -> Path:
 _PACKAGE_MESH = re.compile(r'filename="package://[^/"]+/robots/([^"]+)"')
 
 
+def _with_sole_links(text: str, cfg: ModelConfig) -> str:
+    """The URDF text with the sole links of ``cfg.sole_links`` added (unchanged if None)."""
+    links = cfg.sole_links
+    if links is None:
+        return text
+    xyz = " ".join(repr(v) for v in links.offset)
+    extra = "".join(
+        f'<link name="{child}"/><joint name="{child}_joint" type="fixed">'
+        f'<origin xyz="{xyz}" rpy="0 0 0"/><parent link="{parent}"/>'
+        f'<child link="{child}"/></joint>'
+        for parent, child in (
+            (links.left_parent, cfg.left_sole_body),
+            (links.right_parent, cfg.right_sole_body),
+        )
+    )
+    for parent in (links.left_parent, links.right_parent):
+        if f'<link name="{parent}"' not in text:
+            raise RobotError(f"sole_links: {cfg.urdf!r} has no link {parent!r}")
+    text, n = re.subn(r"</robot>\s*$", lambda m: extra + "</robot>\n", text, count=1)
+    if n != 1:
+        raise RobotError(f"{cfg.urdf!r} does not end with </robot>")
+    return text
+
+
+def robot_urdf(cfg: ModelConfig) -> str:
+    """The robot's URDF text as both models are built from it (sole links added)."""
+    return _with_sole_links(urdf_file(cfg).read_text(), cfg)
+
+
 @lru_cache(maxsize=4)
-def _urdf_text_and_assets(urdf: str) -> tuple[str, tuple[tuple[str, bytes], ...]]:
+def _urdf_text_and_assets(cfg: ModelConfig) -> tuple[str, tuple[tuple[str, bytes], ...]]:
     """URDF text with ``package://`` mesh names made relative, and the mesh bytes."""
-    root = robots_data_dir()
-    path = root / urdf
-    if not path.is_file():
-        raise RobotError(f"URDF {urdf!r} not found in example-robot-data ({path.parent})")
-    text = path.read_text()
+    urdf = cfg.urdf
+    text = robot_urdf(cfg)
+    root = robots_data_dir(urdf)
     assets: dict[str, bytes] = {}
 
     def relative(match: re.Match[str]) -> str:
@@ -385,7 +454,7 @@ def build_robot_spec(
     """
     cfg = model_config(robot)
     start = time.perf_counter()
-    text, assets = _urdf_text_and_assets(cfg.urdf)
+    text, assets = _urdf_text_and_assets(cfg)
     spec = mujoco.MjSpec.from_string(_prepare_urdf(text, cfg.base_body), assets=dict(assets))
     base = spec.body(cfg.base_body)
     if base is None:
