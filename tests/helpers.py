@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from fapa.mpc import IsMpc, LipState, MpcParams
-from fapa.plan import Plan
+from fapa.plan import Footstep, Plan
+from fapa.telemetry import SoleFrame
 
 
 def nominal_states(plan: Plan, params: MpcParams) -> list[tuple[float, LipState]]:
@@ -19,4 +22,22 @@ def nominal_states(plan: Plan, params: MpcParams) -> list[tuple[float, LipState]
         assert res.found
         out.append((k * params.dt, st))
         st = st.advanced(params.eta, res.zmp_velocity, params.dt)
+    return out
+
+
+def landings(result: Any) -> list[tuple[Footstep, SoleFrame]]:
+    """(footstep, measured sole) at the middle of the double support after each landing.
+
+    ``result`` is a :class:`fapa.run.RunResult` run with ``keep_ticks``.
+    """
+    plan, ticks = result.plan, result.ticks
+    times = np.array([t.t for t in ticks])
+    out = []
+    for j in range(2, len(plan.steps)):
+        f = plan.steps[j]
+        t_check = plan.start_times[j] + 0.5 * f.t_ds
+        k = int(np.argmin(np.abs(times - t_check)))
+        if abs(times[k] - t_check) > 0.011:
+            break
+        out.append((f, next(s for s in ticks[k].sole_measured if s.side == f.side)))
     return out

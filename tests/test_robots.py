@@ -1,0 +1,169 @@
+"""The robots of robots/: the Unitree G1 model as example-robot-data ships it, and the same
+closed-loop walk on every full-body robot (a new robot folder is tested by adding it)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from helpers import landings
+
+from fapa.errors import PlanError
+from fapa.kinematics import SoleReference, WholeBodyReference
+from fapa.robot import GRAVITY, available_robots, load_robot
+from fapa.run import RunConfig, run
+from fapa.scene import available_scenes, load_scene
+from fapa.sim import mjcf
+from fapa.sim.fullbody import FullBodyPlant
+
+FULL_BODY = [name for name in available_robots() if "model" in load_robot(name).extra]
+"""Every robot folder with a [model] table: a full-body MuJoCo robot."""
+
+LANDING_XY = 0.01  # [m] measured sole centre vs the planned footstep, horizontally
+LANDING_Z = 0.005  # [m] vertically
+LANDING_YAW = 0.02  # [rad]
+
+
+def test_the_full_body_robots_include_talos_and_g1():
+    assert {"talos", "g1"} <= set(FULL_BODY)
+    assert "template" not in FULL_BODY
+
+
+# --------------------------------------------------------------------------- Unitree G1
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return load_robot("g1")
+
+
+@pytest.fixture(scope="module")
+def g1_model(g1):
+    return mjcf.build_model(g1)
+
+
+def test_g1_is_the_example_robot_data_model(g1, g1_model):
+    import example_robot_data
+
+    reference = example_robot_data.load("g1").model  # free flyer: nq 36, nv 35
+    assert (reference.nq, reference.nv) == (36, 35)
+    assert (g1_model.nq, g1_model.nv, g1_model.nu) == (36, 35, 29)
+    mass = pin.computeTotalMass(reference)
+    assert mass == pytest.approx(33.34, abs=0.005)
+    assert g1_model.body_subtreemass[0] == pytest.approx(mass, abs=1e-4)
+    assert g1.mass == pytest.approx(mass, abs=1e-4)
+    joints = {
+        g1_model.joint(j).name
+        for j in range(g1_model.njnt)
+        if g1_model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE
+    }
+    assert joints == set(reference.names[2:])  # universe and the free flyer excluded
+
+
+def test_g1_has_one_free_joint_on_the_pelvis(g1_model):
+    free = np.nonzero(g1_model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
+    assert len(free) == 1
+    assert g1_model.body(g1_model.jnt_bodyid[free[0]]).name == "pelvis"
+
+
+def test_g1_sole_frame_is_on_the_bottom_of_the_foot(g1, g1_model):
+    """The added sole link sits on the plane of the foot's contact spheres, below the ankle."""
+    data = mujoco.MjData(g1_model)
+    mujoco.mj_forward(g1_model, data)
+    cfg = mjcf.model_config(g1)
+    for sole_name in (cfg.left_sole_body, cfg.right_sole_body):
+        sole = g1_model.body(sole_name).id
+        foot = g1_model.body_parentid[sole]
+        rot, origin = data.xmat[sole].reshape(3, 3), data.xpos[sole]
+        bottoms = [
+            ((data.geom_xpos[g] - origin) @ rot)[2] - g1_model.geom_size[g][0]
+            for g in range(g1_model.ngeom)
+            if g1_model.geom_bodyid[g] == foot
+            and g1_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+        ]
+        assert len(bottoms) == 4
+        assert np.allclose(bottoms, 0.0, atol=1e-9)
+        box = g1_model.geom(mjcf.LEFT_SOLE_GEOM if "left" in sole_name else mjcf.RIGHT_SOLE_GEOM)
+        assert g1_model.geom_bodyid[box.id] == sole
+        # the box bottom face is the sole plane
+        assert g1_model.geom_pos[box.id][2] - g1_model.geom_size[box.id][2] == pytest.approx(0.0)
+
+
+def test_g1_pinocchio_model_has_the_sole_frames(g1, g1_model):
+    from fapa.kinematics import PinocchioCentroidal
+
+    pc = PinocchioCentroidal(g1_model, g1)
+    cfg = mjcf.model_config(g1)
+    data = mujoco.MjData(g1_model)
+    mujoco.mj_forward(g1_model, data)
+    q, _ = pc.to_pinocchio(data.qpos)
+    pin.framesForwardKinematics(pc.model, pc.data, q)
+    for name in (cfg.left_sole_body, cfg.right_sole_body):
+        frame = pc.data.oMf[pc.model.getFrameId(name)]
+        assert np.allclose(frame.translation, data.xpos[g1_model.body(name).id], atol=1e-9)
+
+
+def test_g1_stands_two_seconds_without_mujoco_warnings(g1):
+    left = SoleReference(np.array([0.0, 0.1, 0.0]))
+    right = SoleReference(np.array([0.0, -0.1, 0.0]))
+    plant = FullBodyPlant(g1, left, right)
+    com0, _ = plant.measured_com()
+    assert com0[2] == pytest.approx(g1.com_height, abs=1e-4)
+    ref = WholeBodyReference(com=com0, com_velocity=np.zeros(3), left=left, right=right)
+    for _ in range(200):
+        plant.step(ref, 0.01)
+    assert plant.time == pytest.approx(2.0)
+    assert plant.mujoco_warnings == []
+    assert plant.fall_reason() is None
+    com, vel = plant.measured_com()
+    assert np.linalg.norm(com - com0) < 0.002
+    assert np.linalg.norm(vel) < 0.01
+    cl, cr = plant.contact_forces()
+    assert cl.force[2] + cr.force[2] == pytest.approx(g1.mass * GRAVITY, rel=0.05)
+
+
+def test_stairs_beyond_g1s_reach_are_refused_by_plan_validation(g1):
+    # stairs-up-down steps down 0.05 m at 0.25 m steps: beyond G1's dz_min (its reach)
+    assert g1.bounds.dz_min > -0.05
+    with pytest.raises(PlanError, match=r"height change -0\.050 m outside"):
+        load_scene("stairs-up-down").build(g1)
+    load_scene("stairs-up-down").build(load_robot("talos"))  # within Talos' reach
+    for name, _ in available_scenes():
+        if name != "stairs-up-down":
+            load_scene(name).build(g1)
+
+
+# --------------------------------------------------------------------------- every full-body robot
+
+
+def _assert_landed_on_plan(result, at_least: int) -> None:
+    landed = landings(result)
+    assert len(landed) >= at_least
+    for f, sole in landed:
+        assert np.linalg.norm(sole.position[:2] - f.position[:2]) < LANDING_XY
+        assert abs(sole.position[2] - f.position[2]) < LANDING_Z
+        assert abs(sole.yaw - f.theta) < LANDING_YAW
+        assert sole.in_contact
+
+
+@pytest.mark.parametrize("name", FULL_BODY)
+def test_the_robot_walks_a_few_steps_on_empty_and_lands_on_the_plan(name):
+    result = run(RunConfig(scene="empty", plant=name, duration=4.5), keep_ticks=True)
+    s = result.summary
+    assert s["outcome"] == "completed", s["reason"]
+    assert s["robot"] == name
+    assert s["mpc"]["infeasible"] == 0
+    assert s["steps_taken"] >= 3
+    _assert_landed_on_plan(result, at_least=3)
+
+
+@pytest.mark.parametrize("name", FULL_BODY)
+def test_the_robot_steps_up_onto_the_platform_and_lands_on_the_plan(name):
+    result = run(RunConfig(scene="two-patches", plant=name, duration=5.5), keep_ticks=True)
+    s = result.summary
+    assert s["outcome"] == "completed", s["reason"]
+    plan = result.plan
+    up = next(j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0)
+    assert len(landings(result)) > up - 2  # the first footstep up has landed
+    _assert_landed_on_plan(result, at_least=up - 1)
