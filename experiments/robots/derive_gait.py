@@ -11,15 +11,15 @@ Prints, for the robot of ``robots/<name>/robot.toml`` as fapa builds it:
    largest rectangle inside their support polygon (what the ZMP may use);
 3. per CoM height, the smallest joint-range margin of the leg joints over the
    double-support postures of the shipped scenes' nominal step (0.25 m long,
-   0.2 m wide, height change 0 and ±0.06 m, the CoM a third, half and two
-   thirds of the way from the rear sole to the front one, at the CoM height
-   above the terrain under it), solved by the whole-body IK with both soles
-   flat on their targets; a posture the IK cannot reach within 1e-4 counts as
-   a margin of -inf;
+   0.2 m wide; height change 0, +0.06 and -0.06 m apart), the CoM a third,
+   half and two thirds of the way from the rear sole to the front one, at the
+   CoM height above the terrain under it, solved by the whole-body IK with
+   both soles flat on their targets; a posture the IK cannot reach within
+   1e-4 (a joint stops at its limit) counts as a margin of -inf;
 4. the reach at the chosen CoM height (``[gait] com_height``): the largest
    step length (no height change), step width and height change (up and down,
-   0.25 m long steps) whose postures keep every leg joint ``--margin`` rad
-   inside its range;
+   0.25 m long steps) whose postures (as in 3.) keep every leg joint
+   ``--margins`` rad inside its range;
 5. the leg servo gains of the reference robot scaled by the inertia each
    servo moves (the robot's weight at its CoM height for a stance joint, the
    leg below the hip, or the foot, for a swinging one: the composite rigid-body
@@ -173,62 +173,53 @@ def step_margin(
 
 def scan_heights(ctrl: WholeBodyController, heights: np.ndarray) -> None:
     print(
-        f"CoM height scan: smallest leg-joint margin [rad] over steps of {STEP_LENGTH} m, "
-        f"dz 0 / ±{SCENE_DZ} m; CoM at the midpoint | at 1/3, 1/2, 2/3"
+        f"CoM height scan: smallest leg-joint margin [rad] over the postures of a {STEP_LENGTH} m "
+        "step (CoM at 1/3, 1/2, 2/3), per height change, and the joint that sets it"
     )
-    knees = [
-        j
-        for j in leg_joints(ctrl)
-        if abs(ctrl.model.jnt_range[j][1] - 2.9) < 0.5 or "knee" in ctrl.model.joint(j).name
-    ]
+    knees = [j for j in leg_joints(ctrl) if "knee" in ctrl.model.joint(j).name]
     for h in heights:
-        worst = {}
-        for label, fr in (("mid", (0.5,)), ("band", FRACTIONS)):
-            w = (math.inf, "")
-            for dz in (0.0, SCENE_DZ, -SCENE_DZ):
-                m = step_margin(ctrl, h, STEP_LENGTH, STEP_WIDTH, dz, fr)
-                if m[0] < w[0]:
-                    w = (m[0], f"dz {dz:+.2f}: {m[1]}")
-            worst[label] = w
         q = ctrl.initial_configuration(
             SoleReference(np.array([0.0, 0.1, 0.0])), SoleReference(np.array([0.0, -0.1, 0.0])), h
         )
         knee = max((q[ctrl.model.jnt_qposadr[j]] for j in knees), default=float("nan"))
+        cells = []
+        for dz in (0.0, SCENE_DZ, -SCENE_DZ):
+            m, where = step_margin(ctrl, h, STEP_LENGTH, STEP_WIDTH, dz)
+            cells.append(f"dz {dz:+.2f}: {m:+.3f} {where.split(' (')[0]}")
         print(
-            f"  h {h:.3f} m  eta {math.sqrt(GRAVITY / h):.3f} 1/s  standing knee {knee:.2f} rad  "
-            f"mid {worst['mid'][0]:+.3f} ({worst['mid'][1]}) | band {worst['band'][0]:+.3f} "
-            f"({worst['band'][1]})"
+            f"  h {h:.3f} m  eta {math.sqrt(GRAVITY / h):.3f} 1/s  standing knee {knee:.2f} rad | "
+            + " | ".join(cells)
         )
 
 
 def largest(ctrl: WholeBodyController, h: float, margin: float, values, step) -> float:
-    """The largest value of ``values`` whose step keeps ``margin``: ``step(v)`` gives (dx, dy, dz)."""
+    """The largest of ``values`` (increasing) whose step ``step(v) = (dx, dy, dz)`` keeps ``margin``."""
     best = float("nan")
     for v in values:
-        m, _ = step_margin(ctrl, h, *step(v), fractions=(0.5,))
+        m, _ = step_margin(ctrl, h, *step(v))
         if m < margin:
             break
         best = v
     return best
 
 
-def report_reach(ctrl: WholeBodyController, robot: RobotParams, margin: float) -> None:
+def report_reach(ctrl: WholeBodyController, robot: RobotParams, margins: list[float]) -> None:
     h = robot.com_height
     print(
-        f"reach at com_height {h} m (CoM at the midpoint, every leg joint >= {margin} rad "
-        "inside its range):"
+        f"reach at com_height {h} m (CoM at 1/3, 1/2, 2/3 between the soles; every leg joint "
+        "at least the margin inside its range):"
     )
-    dx = largest(ctrl, h, margin, np.arange(0.15, 0.50, 0.01), lambda v: (v, STEP_WIDTH, 0.0))
-    dy = largest(ctrl, h, margin, np.arange(0.20, 0.50, 0.01), lambda v: (0.0, v, 0.0))
-    up = largest(
-        ctrl, h, margin, np.arange(0.0, 0.20, 0.01), lambda v: (STEP_LENGTH, STEP_WIDTH, v)
-    )
-    down = largest(
-        ctrl, h, margin, np.arange(0.0, 0.20, 0.01), lambda v: (STEP_LENGTH, STEP_WIDTH, -v)
-    )
-    print(f"  step length (dz 0, width {STEP_WIDTH}): {dx:.2f} m")
-    print(f"  step width (length 0): {dy:.2f} m")
-    print(f"  height change with {STEP_LENGTH} m steps: up {up:.2f} m, down {down:.2f} m")
+    print("  margin [rad] | step length (dz 0) | step width (length 0) | dz up | dz down [m]")
+    for margin in margins:
+        dx = largest(ctrl, h, margin, np.arange(0.15, 0.50, 0.01), lambda v: (v, STEP_WIDTH, 0.0))
+        dy = largest(ctrl, h, margin, np.arange(0.20, 0.50, 0.01), lambda v: (0.0, v, 0.0))
+        up = largest(
+            ctrl, h, margin, np.arange(0.0, 0.20, 0.01), lambda v: (STEP_LENGTH, STEP_WIDTH, v)
+        )
+        down = largest(
+            ctrl, h, margin, np.arange(0.0, 0.20, 0.01), lambda v: (STEP_LENGTH, STEP_WIDTH, -v)
+        )
+        print(f"  {margin:12.2f} | {dx:18.2f} | {dy:21.2f} | {up:5.2f} | {down:5.2f}")
     region = np.asarray(robot.kinematic_region)
     b = robot.bounds
     print(
@@ -314,7 +305,9 @@ def main() -> None:
     parser.add_argument("robot", help="a full-body robot of robots/")
     parser.add_argument("--reference", default="talos", help="robot whose servo gains are scaled")
     parser.add_argument("--heights", type=float, nargs=2, default=None, metavar=("LO", "HI"))
-    parser.add_argument("--margin", type=float, default=0.05, help="joint-range margin [rad]")
+    parser.add_argument(
+        "--margins", type=float, nargs="+", default=[0.01, 0.05], help="joint-range margins [rad]"
+    )
     args = parser.parse_args()
     robot = load_robot(args.robot)
     model = mjcf.build_model(robot)
@@ -327,7 +320,7 @@ def main() -> None:
     h = robot.com_height
     lo, hi = args.heights if args.heights else (h - 0.04, h + 0.041)
     scan_heights(ctrl, np.arange(lo, hi, 0.01))
-    report_reach(ctrl, robot, args.margin)
+    report_reach(ctrl, robot, args.margins)
     report_servos(robot, load_robot(args.reference))
 
 
