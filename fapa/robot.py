@@ -1,8 +1,10 @@
 """Robot gait parameters: what the gait generator needs to know of a robot.
 
 Each robot is a folder of ``robots/`` holding a ``robot.toml``. The template
-robot carries the paper's values; a full-body robot (Talos) adds what its
-MuJoCo model build needs in the same file (see ``robots/talos/README.md``).
+robot carries the paper's values; a full-body robot (Talos, the Unitree G1)
+adds what its MuJoCo model build needs in the same file (``[model]``, see
+``fapa/sim/mjcf.py`` and the robots' README files); the README of the
+repository lists every field ("Adding a robot").
 """
 
 from __future__ import annotations

@@ -3,13 +3,15 @@ closed-loop walk on every full-body robot (a new robot folder is tested by addin
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 from helpers import landings
 
-from fapa.errors import PlanError
+from fapa.errors import InputError, PlanError, RobotError
 from fapa.kinematics import SoleReference, WholeBodyReference
 from fapa.robot import GRAVITY, available_robots, load_robot
 from fapa.run import RunConfig, run
@@ -121,6 +123,26 @@ def test_g1_stands_two_seconds_without_mujoco_warnings(g1):
     assert np.linalg.norm(vel) < 0.01
     cl, cr = plant.contact_forces()
     assert cl.force[2] + cr.force[2] == pytest.approx(g1.mass * GRAVITY, rel=0.05)
+
+
+def test_robot_toml_controller_table_sets_the_whole_body_gains(g1):
+    from fapa.kinematics import WholeBodyGains, robot_gains
+
+    gains = robot_gains(g1)
+    assert gains.com_weight == g1.extra["controller"]["com_weight"] != WholeBodyGains().com_weight
+    assert gains.swing_weight == WholeBodyGains().swing_weight  # not set: the default
+    bad = replace(g1, extra={**g1.extra, "controller": {"com_wieght": 1.0}})
+    with pytest.raises(InputError, match="unknown field.*com_wieght.*com_weight"):
+        robot_gains(bad)
+
+
+def test_a_malformed_sole_links_table_is_rejected(g1):
+    model = {**g1.extra["model"], "sole_links": {"left_parent": "x", "offset": [0.0, 0.0]}}
+    with pytest.raises(RobotError, match="sole_links"):
+        mjcf.model_config(replace(g1, extra={**g1.extra, "model": model}))
+    model["sole_links"] = {"left_parent": "nope", "right_parent": "nope", "offset": [0, 0, 0]}
+    with pytest.raises(RobotError, match="no link 'nope'"):
+        mjcf.build_model(replace(g1, extra={**g1.extra, "model": model}))
 
 
 def test_stairs_beyond_g1s_reach_are_refused_by_plan_validation(g1):

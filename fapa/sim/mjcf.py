@@ -13,14 +13,15 @@ copy kept in this repository). The build, in memory:
    would otherwise merge the root link into the world body);
 3. ``fusestatic`` stays off so every link, the sole frames included, is a body;
 4. each sole gets a collision box with the real sole rectangle and a site at
-   its centre; the foot meshes stop colliding with the terrain;
+   its centre; the collision geoms of the foot (the sole link's parent) stop
+   colliding with the terrain;
 5. one position/velocity servo per actuated joint, the joint armature, the
    self-collision pairs that overlap at rest excluded;
 6. terrain blocks are boxes whose top face is at the block height.
 
 Collision bits: terrain geoms have ``contype=1, conaffinity=0``; robot
 collision geoms ``contype=2, conaffinity=3`` (they touch the terrain and each
-other); the ankle meshes ``conaffinity=2`` (robot only: the sole box is the
+other); the foot's geoms ``conaffinity=2`` (robot only: the sole box is the
 foot for the terrain).
 """
 
