@@ -174,7 +174,8 @@ class PlantOptions:
     """Options of the full-body plant.
 
     Attributes:
-        fall_height: the base below this height above the lowest sole is a fall [m].
+        fall_height: the base below this share of its initial height above the soles
+            is a fall [-] (Talos: 0.6 × 0.99 m; G1: 0.6 × 0.69 m).
         fall_tilt: the base tilted more than this from upright is a fall [rad].
         max_tracking_error: bound of |q_d − q| of the servo targets [rad] (anti wind-up).
         settle_time: physics time run with the initial targets after placing the robot [s].
@@ -273,6 +274,11 @@ class FullBodyPlant:
         self.qdot_desired = np.zeros(model.nv)
         """Desired velocity q̇* of the last tick (nv)."""
         self.data.ctrl[:] = qpos[self._act_q]
+        base0 = qpos[self._free_q][2] - min(
+            _sole_ref(left_sole).position[2], _sole_ref(right_sole).position[2]
+        )
+        self._stand_height = float(base0)
+        """Initial height of the base above the lower sole [m]."""
         # the robot stands for settle_time before the run's t = 0
         self.data.time = -round(self.options.settle_time / 0.01) * 0.01
         mujoco.mj_forward(model, self.data)
@@ -423,11 +429,10 @@ class FullBodyPlant:
         left, right = self.sole_poses()
         lowest = min(left.position[2], right.position[2])
         height = base[2] - lowest
-        if height < self.options.fall_height:
-            return (
-                f"the base is {height:.2f} m above the lowest sole "
-                f"(below {self.options.fall_height:.2f} m)"
-            )
+        bound = self.options.fall_height * self._stand_height
+        if height < bound:
+            return f"the base is {height:.2f} m above the lowest sole (below {bound:.2f} m)"
+
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat)
         tilt = math.acos(max(-1.0, min(1.0, rot[8])))
