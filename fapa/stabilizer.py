@@ -19,14 +19,14 @@ the estimate.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
-from fapa.errors import InputError, RobotError
+from fapa.errors import InputError
 from fapa.mpc import LipState
+from fapa.tables import positive_fields, robot_table
 
 
 class Stabilizer(Protocol):
@@ -72,34 +72,14 @@ class StabilizerGains:
     dcm_bound: float = 0.02
     push_threshold: float = 0.02
 
-    @classmethod
-    def from_table(cls, table: dict[str, Any], where: str) -> StabilizerGains:
-        """Parse ``[stabilizer]``; every field optional, finite and > 0.
-
-        Raises:
-            RobotError: an unknown field or a bad value.
-        """
-        names = [f.name for f in fields(cls)]
-        values = {}
-        for key, raw in table.items():
-            if key not in names:
-                raise RobotError(f"{where}: unknown field {key!r}; known: {', '.join(names)}")
-            try:
-                v = float(raw)
-            except (TypeError, ValueError) as exc:
-                raise RobotError(f"{where}.{key}: expected a number, got {raw!r}") from exc
-            if not (math.isfinite(v) and v > 0.0):
-                raise RobotError(f"{where}.{key}: expected a finite number > 0, got {raw!r}")
-            values[key] = v
-        return cls(**values)
-
 
 def stabilizer_gains(robot_extra: dict[str, Any], robot_name: str) -> StabilizerGains:
-    """The stabilizer gains of a robot from its ``robot.toml`` (defaults where absent)."""
-    table = robot_extra.get("stabilizer", {})
-    if not isinstance(table, dict):
-        raise RobotError(f"robots/{robot_name}/robot.toml [stabilizer] must be a table")
-    return StabilizerGains.from_table(table, f"robots/{robot_name}/robot.toml [stabilizer]")
+    """The stabilizer gains of a robot from its ``robot.toml`` (defaults where absent).
+
+    Raises:
+        RobotError: an unknown field or a value that is not a finite number > 0.
+    """
+    return positive_fields(StabilizerGains, *robot_table(robot_extra, "stabilizer", robot_name))
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import landings
 
 from fapa.errors import InputError
 from fapa.kinematics import SoleReference, WholeBodyReference
@@ -292,25 +293,10 @@ LANDING_Z = 0.005  # [m] vertically
 LANDING_YAW = 0.02  # [rad]
 
 
-def _landings(result):
-    """(footstep, measured sole) at the middle of the double support after each landing."""
-    plan, ticks = result.plan, result.ticks
-    times = np.array([t.t for t in ticks])
-    out = []
-    for j in range(2, len(plan.steps)):
-        f = plan.steps[j]
-        t_check = plan.start_times[j] + 0.5 * f.t_ds
-        k = int(np.argmin(np.abs(times - t_check)))
-        if abs(times[k] - t_check) > 0.011:
-            break
-        out.append((f, next(s for s in ticks[k].sole_measured if s.side == f.side)))
-    return out
-
-
 def _assert_landed_on_plan(result, at_least):
-    landings = _landings(result)
-    assert len(landings) >= at_least
-    for f, sole in landings:
+    landed = landings(result)
+    assert len(landed) >= at_least
+    for f, sole in landed:
         assert np.linalg.norm(sole.position[:2] - f.position[:2]) < LANDING_XY
         assert abs(sole.position[2] - f.position[2]) < LANDING_Z
         assert abs(sole.yaw - f.theta) < LANDING_YAW
@@ -357,8 +343,8 @@ def test_it_steps_up_onto_the_platform_and_lands_on_the_plan(stepped_up):
     assert s["mpc"]["infeasible"] == 0
     plan = stepped_up.plan
     up = next(j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0)
-    landings = _landings(stepped_up)
-    assert len(landings) > up - 2  # the first footstep up has landed
+    landed = landings(stepped_up)
+    assert len(landed) > up - 2  # the first footstep up has landed
     _assert_landed_on_plan(stepped_up, at_least=up - 1)
 
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -36,6 +36,7 @@ from fapa.estimation.filters import AxisKalman, constant_acceleration, with_dist
 from fapa.estimation.kinematics import RobotKinematics
 from fapa.robot import GRAVITY
 from fapa.sim.sensors import SensorReadings
+from fapa.tables import positive_fields, robot_table
 
 _G = np.array([0.0, 0.0, -GRAVITY])
 MIN_SWING = 0.25
@@ -77,19 +78,7 @@ class EstimatorParams:
         Raises:
             RobotError: an unknown field or a bad value.
         """
-        names = [f.name for f in fields(cls)]
-        values = {}
-        for key, raw in table.items():
-            if key not in names:
-                raise RobotError(f"{where}: unknown field {key!r}; known: {', '.join(names)}")
-            try:
-                v = float(raw)
-            except (TypeError, ValueError) as exc:
-                raise RobotError(f"{where}.{key}: expected a number, got {raw!r}") from exc
-            if not (math.isfinite(v) and v > 0.0):
-                raise RobotError(f"{where}.{key}: expected a finite number > 0, got {raw!r}")
-            values[key] = v
-        params = cls(**values)
+        params = positive_fields(cls, table, where)
         if not params.contact_off < params.contact_on < 1.0:
             raise RobotError(f"{where}: need contact_off < contact_on < 1")
         return params
@@ -293,7 +282,4 @@ class StateEstimator:
 
 def estimator_params(robot_extra: dict[str, Any], robot_name: str) -> EstimatorParams:
     """The estimator parameters of a robot from its ``robot.toml`` (defaults where absent)."""
-    table = robot_extra.get("estimator", {})
-    if not isinstance(table, dict):
-        raise RobotError(f"robots/{robot_name}/robot.toml [estimator] must be a table")
-    return EstimatorParams.from_table(table, f"robots/{robot_name}/robot.toml [estimator]")
+    return EstimatorParams.from_table(*robot_table(robot_extra, "estimator", robot_name))

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from fapa.errors import RobotError
+from fapa.tables import robot_table
 
 Sensing = Literal["noisy", "ideal"]
 SENSINGS: tuple[str, ...] = get_args(Sensing)
@@ -134,10 +135,7 @@ def _nonneg(value: Any, where: str) -> float:
 
 def sensing_params(robot_extra: dict[str, Any], robot_name: str) -> SensingParams:
     """The sensing model of a robot from its ``robot.toml`` (defaults: ideal sensors)."""
-    table = robot_extra.get("sensing", {})
-    if not isinstance(table, dict):
-        raise RobotError(f"robots/{robot_name}/robot.toml [sensing] must be a table")
-    return SensingParams.from_table(table, f"robots/{robot_name}/robot.toml [sensing]")
+    return SensingParams.from_table(*robot_table(robot_extra, "sensing", robot_name))
 
 
 # --------------------------------------------------------------------------- model
