@@ -36,9 +36,9 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from fapa import robot_model
 from fapa.errors import InputError, SolverError
 from fapa.robot import RobotParams
-from fapa.sim import mjcf
 
 log = logging.getLogger(__name__)
 
@@ -58,9 +58,9 @@ class PinocchioCentroidal:
     """
 
     def __init__(self, model: mujoco.MjModel, robot: RobotParams) -> None:
-        cfg = mjcf.model_config(robot)
+        cfg = robot_model.model_config(robot)
         # the URDF text of the MuJoCo model (with the sole links it may add)
-        self.model = pin.buildModelFromXML(mjcf.robot_urdf(cfg), pin.JointModelFreeFlyer())
+        self.model = pin.buildModelFromXML(robot_model.robot_urdf(cfg), pin.JointModelFreeFlyer())
         self.data = self.model.createData()
         free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         if len(free) != 1:
@@ -349,13 +349,13 @@ class WholeBodyController:
         self.robot = robot
         self.gains = gains if gains is not None else robot_gains(robot)
         self.solver = solver
-        cfg = mjcf.model_config(robot)
+        cfg = robot_model.model_config(robot)
         self.config = cfg
         self.configuration = mink.Configuration(model)
         self.pinocchio = PinocchioCentroidal(model, robot)
         try:
-            self._left_site = model.site(mjcf.LEFT_SOLE_SITE).id
-            self._right_site = model.site(mjcf.RIGHT_SOLE_SITE).id
+            self._left_site = model.site(robot_model.LEFT_SOLE_SITE).id
+            self._right_site = model.site(robot_model.RIGHT_SOLE_SITE).id
             self._base_body = model.body(cfg.base_body).id
             self._torso_body = model.body(cfg.torso_body).id
         except KeyError as exc:

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fapa.kinematics import SoleReference
-from fapa.sim import mjcf
 from fapa.swing import SwingState
+from fapa.world import Block
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ class SwingClearance:
 
     def __init__(
         self,
-        blocks: Iterable[mjcf.BlockLike],
+        blocks: Iterable[Block],
         sole_length: float,
         sole_width: float,
         options: ClearanceOptions | None = None,
@@ -82,7 +82,7 @@ class SwingClearance:
             (
                 np.array([float(b.x), float(b.y)]),
                 0.5 * np.array([float(b.lx), float(b.ly)]),
-                float(getattr(b, "yaw", 0.0)),
+                float(b.yaw),
                 float(b.z),
             )
             for b in blocks

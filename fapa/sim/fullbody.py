@@ -51,6 +51,7 @@ from fapa.kinematics import (
 from fapa.robot import RobotParams
 from fapa.sim import mjcf
 from fapa.sim.sensors import Sensing, SensorSuite, sensing_params
+from fapa.world import Block
 
 log = logging.getLogger(__name__)
 
@@ -213,7 +214,7 @@ class FullBodyPlant:
         robot: RobotParams,
         left_sole: PoseLike,
         right_sole: PoseLike,
-        blocks: Iterable[mjcf.BlockLike] = (),
+        blocks: Iterable[Block] = (),
         ground: bool = True,
         gains: WholeBodyGains | None = None,
         options: PlantOptions | None = None,

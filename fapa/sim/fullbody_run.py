@@ -31,6 +31,7 @@ from fapa.stabilizer import DcmStabilizer, Stabilizer, stabilizer_gains
 from fapa.swing import SwingState
 from fapa.telemetry import SoleFrame
 from fapa.viz import BodyMesh
+from fapa.world import Block
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +67,7 @@ class FullBodyRunPlant:
     def __init__(
         self,
         robot: RobotParams,
-        blocks: Iterable[mjcf.BlockLike],
+        blocks: Iterable[Block],
         plan: Plan,
         pushes: tuple[Push, ...],
         options: PlantOptions | None = None,
