@@ -69,6 +69,51 @@ def timing_bands(ax: Any, plan: Plan, y: float, label: str, t_max: float | None 
         ax.set_xlim(0, t_max)
 
 
+def _patches(
+    ax: Any, result: RunResult, xlim: tuple[float, float], ylim: tuple[float, float]
+) -> None:
+    """The world's patches, shaded by height and labelled with it."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    assert result.world is not None
+    zs = [p.z for p in result.world.patches]
+    zmin, zmax = min(zs), max(zs)
+    cmap = plt.get_cmap("YlOrBr")
+    for p in result.world.patches:
+        shade = 0.05 + 0.3 * ((p.z - zmin) / (zmax - zmin) if zmax > zmin else 0.0)
+        ax.add_patch(
+            Polygon(
+                p.vertices,
+                closed=True,
+                facecolor=cmap(shade),
+                edgecolor="#b0a080",
+                lw=0.6,
+                zorder=0,
+            )
+        )
+        cx, _ = p.centroid
+        if xlim[0] < cx < xlim[1]:
+            ax.text(cx, ylim[1] - 0.06, f"z={p.z:.2f}", fontsize=7, ha="center", color="#6b5a3a")
+
+
+def _bands(
+    bx: Any, result: RunResult, pushes: Sequence[tuple[float, np.ndarray, np.ndarray]]
+) -> None:
+    """The nominal and adapted timing bands, the run's end and the pushes."""
+    assert result.plan is not None and result.candidate is not None
+    t_end = result.ticks[-1].t if result.ticks else 0.0
+    t_max = max(result.candidate.duration, result.plan.duration)
+    timing_bands(bx, result.candidate, 1.0, "nominal", t_max)
+    timing_bands(bx, result.plan, 0.0, "adapted", t_max)
+    if result.ticks:
+        bx.axvline(t_end, color="black", lw=0.8)
+    for t, _, _ in pushes:
+        bx.axvline(t, color=ADAPTED, lw=1.2, ls="--")
+    bx.set_yticks([])
+    bx.set_xlabel("t [s]")
+
+
 def plot_run(
     result: RunResult,
     path: Path,
@@ -91,7 +136,6 @@ def plot_run(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Polygon
 
     assert result.world is not None and result.plan is not None and result.candidate is not None
     xs = np.array([f.x for f in result.candidate.steps] + [f.x for f in result.plan.steps])
@@ -102,24 +146,7 @@ def plot_run(
     fig = plt.figure(figsize=(11, 11 * aspect + 1.9))
     gs = fig.add_gridspec(2, 1, height_ratios=[11 * aspect, 1.1], hspace=0.35)
     ax = fig.add_subplot(gs[0])
-    zs = [p.z for p in result.world.patches]
-    zmin, zmax = min(zs), max(zs)
-    cmap = plt.get_cmap("YlOrBr")
-    for p in result.world.patches:
-        shade = 0.05 + 0.3 * ((p.z - zmin) / (zmax - zmin) if zmax > zmin else 0.0)
-        ax.add_patch(
-            Polygon(
-                p.vertices,
-                closed=True,
-                facecolor=cmap(shade),
-                edgecolor="#b0a080",
-                lw=0.6,
-                zorder=0,
-            )
-        )
-        cx, _ = p.centroid
-        if xlim[0] < cx < xlim[1]:
-            ax.text(cx, ylim[1] - 0.06, f"z={p.z:.2f}", fontsize=7, ha="center", color="#6b5a3a")
+    _patches(ax, result, xlim, ylim)
     length, width = foot
     for f in result.candidate.steps:
         _sole(ax, f, length, width, CANDIDATE, False, 2)
@@ -156,16 +183,7 @@ def plot_run(
     ax.legend(loc="lower right", fontsize=8, ncol=5)
     if title:
         ax.set_title(title, fontsize=10)
-    bx = fig.add_subplot(gs[1])
-    t_max = max(result.candidate.duration, result.plan.duration)
-    timing_bands(bx, result.candidate, 1.0, "nominal", t_max)
-    timing_bands(bx, result.plan, 0.0, "adapted", t_max)
-    if result.ticks:
-        bx.axvline(t_end, color="black", lw=0.8)
-    for t, _, _ in pushes:
-        bx.axvline(t, color=ADAPTED, lw=1.2, ls="--")
-    bx.set_yticks([])
-    bx.set_xlabel("t [s]")
+    _bands(fig.add_subplot(gs[1]), result, pushes)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")

@@ -231,6 +231,25 @@ class FullBodyPlant:
         )
         self.controller = WholeBodyController(self.model, robot, gains)
         self.pinocchio = self.controller.pinocchio
+        self._index_model()
+        self._setup_servo_schedule()
+        cfg = self.controller.config
+        self.feedforward = InverseDynamics(
+            self.model, self.pinocchio, (cfg.left_sole_body, cfg.right_sole_body)
+        )
+        self._pushes: list[_PushState] = []
+        self._warnings_seen = self.data.warning.number.copy()
+        self.mujoco_warnings: list[str] = []
+        """MuJoCo warnings raised during the simulation (messages)."""
+        self._ik_time = 0.0
+        self._physics_time = 0.0
+        self._meas_time = 0.0
+        self._ticks = 0
+        self.last_solution: WholeBodySolution | None = None
+        self._place(_sole_ref(left_sole), _sole_ref(right_sole))
+
+    def _index_model(self) -> None:
+        """Ids and addresses of the model the plant reads and writes."""
         model = self.model
         self._left_geom = model.geom(mjcf.LEFT_SOLE_GEOM).id
         self._right_geom = model.geom(mjcf.RIGHT_SOLE_GEOM).id
@@ -251,23 +270,11 @@ class FullBodyPlant:
         kp = model.actuator_gainprm[:, 0]
         self._kp = kp.copy()
         self._kv_over_kp = -model.actuator_biasprm[:, 2] / kp
-        self._setup_servo_schedule()
-        cfg = self.controller.config
-        self.feedforward = InverseDynamics(
-            model, self.pinocchio, (cfg.left_sole_body, cfg.right_sole_body)
-        )
-        self._pushes: list[_PushState] = []
-        self._warnings_seen = self.data.warning.number.copy()
-        self.mujoco_warnings: list[str] = []
-        """MuJoCo warnings raised during the simulation (messages)."""
-        self._ik_time = 0.0
-        self._physics_time = 0.0
-        self._meas_time = 0.0
-        self._ticks = 0
-        self.last_solution: WholeBodySolution | None = None
-        qpos = self.controller.initial_configuration(
-            _sole_ref(left_sole), _sole_ref(right_sole), robot.com_height
-        )
+
+    def _place(self, left: SoleReference, right: SoleReference) -> None:
+        """Put the robot on its soles, start sensing and estimation, stand until t = 0."""
+        model, robot = self.model, self.robot
+        qpos = self.controller.initial_configuration(left, right, robot.com_height)
         self.data.qpos[:] = qpos
         self.data.qvel[:] = 0.0
         self.q_desired = qpos.copy()
@@ -275,9 +282,7 @@ class FullBodyPlant:
         self.qdot_desired = np.zeros(model.nv)
         """Desired velocity q̇* of the last tick (nv)."""
         self.data.ctrl[:] = qpos[self._act_q]
-        base0 = qpos[self._free_q][2] - min(
-            _sole_ref(left_sole).position[2], _sole_ref(right_sole).position[2]
-        )
+        base0 = qpos[self._free_q][2] - min(left.position[2], right.position[2])
         self._stand_height = float(base0)
         """Initial height of the base above the lower sole [m]."""
         # the robot stands for settle_time before the run's t = 0
@@ -292,10 +297,9 @@ class FullBodyPlant:
         """The sensor readings of the last tick (all the controller sees)."""
         self.estimate = self.estimator.update(self.readings)
         """The state estimate of the last tick."""
-        left_ref, right_ref = _sole_ref(left_sole), _sole_ref(right_sole)
         com0 = self.true_com()[0]  # where the robot was placed: the standing reference
         stand = WholeBodyReference(
-            com=com0, com_velocity=np.zeros(3), left=left_ref, right=right_ref, support="double"
+            com=com0, com_velocity=np.zeros(3), left=left, right=right, support="double"
         )
         for _ in range(round(self.options.settle_time / 0.01)):
             # standing still under the controller until the contacts settle
