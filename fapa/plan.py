@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -117,6 +117,11 @@ class Plan:
 
     steps: tuple[Footstep, ...]
     t_init: float = 1.0
+    # derived arrays, computed once in __post_init__ (the plan is immutable)
+    _starts: np.ndarray = field(init=False, repr=False, compare=False)
+    _t_ds: np.ndarray = field(init=False, repr=False, compare=False)
+    _anchors: np.ndarray = field(init=False, repr=False, compare=False)
+    _end: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if len(self.steps) < 3:
@@ -146,12 +151,12 @@ class Plan:
     @property
     def start_times(self) -> np.ndarray:
         """t_s^j for every footstep (entry 0, unused, is 0) [s]."""
-        return self._starts.copy()  # type: ignore[attr-defined,no-any-return]
+        return self._starts.copy()
 
     @property
     def duration(self) -> float:
         """Time until the end of the last phase [s]."""
-        return self._end  # type: ignore[attr-defined,no-any-return]
+        return self._end
 
     def executed(self, t: float) -> int:
         """Footsteps [0, n) placed by time ``t`` [s]: the two initial ones and those started."""
@@ -160,11 +165,11 @@ class Plan:
     def anchor(self, j: int) -> np.ndarray:
         """Moving-box centre (x, y, z) [m] held after the double support of step j."""
         n = len(self.steps)
-        return self._anchors[min(max(j, 0), n - 1)].copy()  # type: ignore[attr-defined,no-any-return]
+        return self._anchors[min(max(j, 0), n - 1)].copy()
 
     def phase_at(self, t: float) -> Phase:
         """The phase at time t [s]."""
-        starts = self._starts  # type: ignore[attr-defined]
+        starts = self._starts
         n = len(self.steps)
         if t < starts[1] - 1e-9:  # initial standing phase: part of step 1's double support
             f1 = self.steps[1]
@@ -190,9 +195,9 @@ class Plan:
         support of step j (the paper's sigmoid σ), and is held otherwise.
         """
         times = np.asarray(times, dtype=float)
-        starts = self._starts  # type: ignore[attr-defined]
-        tds = self._t_ds  # type: ignore[attr-defined]
-        anchors = self._anchors  # type: ignore[attr-defined]
+        starts = self._starts
+        tds = self._t_ds
+        anchors = self._anchors
         n = len(self.steps)
         if times.size == 0:
             return np.zeros((0, 3))
