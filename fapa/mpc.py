@@ -198,7 +198,8 @@ class MpcResult:
         iterations: per-axis proxsuite iterations.
         feasibility: the feasibility region of the problem.
         relaxed: the QP was infeasible and the solution is the least-violation one
-            (see :meth:`IsMpc.solve`); ``found`` is then False.
+            (see :meth:`IsMpc.solve`), or a held ZMP if even that did not settle;
+            ``found`` is then False.
     """
 
     found: bool
@@ -325,12 +326,13 @@ def relaxed_problem(problem: MpcProblem, row: StabilityRow) -> MpcProblem:
 
     (8) reads w·X = rhs with the ZMP bounds X^m ≤ X ≤ X^M and w > 0, so the
     values of w·X that the bounds allow are [w·X^m, w·X^M]; clipping rhs into
-    that interval (1 µm inside) gives the feasible problem closest to the
-    original in the violation of (8).
+    that interval (0.1 mm inside: at its very end every bound is active and
+    the QP degenerates) gives the feasible problem closest to the original in
+    the violation of (8).
     """
     lo = row.w @ problem.lower
     hi = row.w @ problem.upper
-    inset = np.minimum(1e-6, 0.25 * (hi - lo))
+    inset = np.minimum(1e-4, 0.25 * (hi - lo))
     rhs = np.clip(problem.rhs, lo + inset, hi - inset)
     f = problem.feasibility
     return replace(problem, rhs=rhs, feasibility=replace(f, value=f.value + (rhs - problem.rhs)))
@@ -453,10 +455,14 @@ class IsMpc:
         if result.found or not relax:
             return result
         again = self._solve(relaxed_problem(problem, self.row))
+        if not again.found:
+            # not even the relaxed QP settled (a degenerate vertex): hold the ZMP
+            log.debug("relaxed IS-MPC QP not solved at t=%.3f; the ZMP is held", problem.t)
+            again = replace(again, zmp_velocity=np.zeros(3))
         return replace(
             again,
             found=False,
-            relaxed=again.found,
+            relaxed=True,
             status=result.status,
             solve_time=result.solve_time + again.solve_time,
             feasibility=problem.feasibility,

@@ -188,6 +188,6 @@ def test_the_relaxed_solution_keeps_the_zmp_bounds_and_violates_8_least(template
         lhs = row.w @ (x - problem.x0[:, 2])
         f = problem.feasibility
         nearest = np.clip(f.value, f.lower, f.upper)
-        np.testing.assert_allclose(lhs, nearest, atol=2e-6)
+        np.testing.assert_allclose(lhs, nearest, atol=2e-4)  # 0.1 mm inside (9)
         relaxed += 1
     assert relaxed >= 5
