@@ -30,3 +30,7 @@ class PlanError(InputError):
 
 class SolverError(FapaError):
     """A numerical solver failed in a way the caller must know about."""
+
+
+class NoPlanError(PlanError):
+    """The footstep planner found no plan to the goal (the message names why)."""

@@ -8,10 +8,14 @@ A scene is ``scenes/<name>.toml`` (or any path)::
     x = 0.0; y = 0.0; lx = 4.0; ly = 2.0; z = 0.0; yaw = 0.0
 
     [plan]                           # either a generator ...
-    generator = "walk"               # along a polyline, heights from the patches
+    generator = "walk"               # along a polyline, heights from the patches;
+                                     # footsteps that miss their patch move onto it
     waypoints = [[0.0, 0.0], [2.0, 0.0]]
     step_length = 0.25; step_width = 0.2; t_ds = 0.4; t_ss = 0.6
     first = "left"; t_init = 1.0; final_stand = 1.0
+
+    # ... or the footstep planner (fapa.planner.table lists its fields)
+    # generator = "planner"; goal = [3.0, 0.0]
 
     # ... or explicit footsteps (z defaults to the height of the terrain under it)
     # [[plan.footsteps]]
@@ -30,6 +34,8 @@ from typing import Any
 
 from fapa.errors import FapaError, SceneError
 from fapa.plan import Footstep, Plan, validate_plan, walk_plan
+from fapa.planner import snap_walk
+from fapa.planner.table import plan_from_table
 from fapa.resources import scenes_dir
 from fapa.robot import RobotParams
 from fapa.world import Block, World, build_world
@@ -85,11 +91,11 @@ class Scene:
             world = build_world(self.blocks, robot.foot_radius, b.dz_min, b.dz_max)
         except SceneError as exc:
             raise SceneError(f"{self.path.name}: {exc}") from exc
-        plan = self._plan(world)
+        plan = self._plan(world, robot)
         validate_plan(plan, world, robot)
         return world, plan
 
-    def _plan(self, world: World) -> Plan:
+    def _plan(self, world: World, robot: RobotParams) -> Plan:
         where = f"{self.path.name} [plan]"
         p = self.plan
         if "footsteps" in p:
@@ -129,8 +135,12 @@ class Scene:
                 raise SceneError(f"{where}: footsteps needs at least 3 entries")
             return Plan(tuple(steps), _num(p, "t_init", where, 1.0))
         gen = p.get("generator")
+        if gen == "planner":
+            return plan_from_table(p, where, world, robot)
         if gen != "walk":
-            raise SceneError(f"{where}.generator: expected 'walk' or a footsteps list, got {gen!r}")
+            raise SceneError(
+                f"{where}.generator: expected 'walk', 'planner' or a footsteps list, got {gen!r}"
+            )
         unknown = set(p) - _WALK_FIELDS
         if unknown:
             raise SceneError(f"{where}: unknown field(s) {sorted(unknown)}")
@@ -145,7 +155,7 @@ class Scene:
         if first not in ("left", "right"):
             raise SceneError(f"{where}.first: expected 'left' or 'right', got {first!r}")
         try:
-            return walk_plan(
+            walk = walk_plan(
                 [[float(a), float(c)] for a, c in wps],
                 step_length=_num(p, "step_length", where),
                 step_width=_num(p, "step_width", where),
@@ -156,6 +166,7 @@ class Scene:
                 final_stand=_num(p, "final_stand", where, 1.0),
                 t_init=_num(p, "t_init", where, 1.0),
             )
+            return snap_walk(walk, world, robot)
         except (TypeError, ValueError) as exc:
             raise SceneError(f"{where}.waypoints: {exc}") from exc
         except FapaError as exc:

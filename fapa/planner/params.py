@@ -1,0 +1,88 @@
+"""Parameters of the footstep planner and the poses it plans between."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fapa.plan import Side
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A planar pose: the midpoint between the two feet and their yaw.
+
+    Attributes:
+        x: x [m] (world).
+        y: y [m] (world).
+        theta: yaw [rad]; None leaves it free (goals and via points only).
+    """
+
+    x: float
+    y: float
+    theta: float | None = None
+
+    def distance(self, x: float, y: float) -> float:
+        """Planar distance from (x, y) [m]."""
+        return math.hypot(self.x - x, self.y - y)
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """What the planner aims for and how long it may search, SI units.
+
+    Attributes:
+        step_length: nominal forward advance of a footstep [m].
+        step_width: nominal lateral distance between the feet [m].
+        t_ds: double support of every footstep [s].
+        t_ss: single support of every footstep [s].
+        first: the foot that lifts first.
+        t_init: initial standing phase [s].
+        final_stand: final standing phase [s].
+        margin: every footstep centre lies at least this far inside its
+            reduced patch [m].
+        comfort: footsteps closer than this to a reduced patch's edge pay an
+            edge cost [m].
+        goal_tolerance: largest distance of the final feet's midpoint from
+            the goal [m].
+        yaw_tolerance: largest yaw error of the final feet when the goal has a
+            yaw [rad].
+        via_tolerance: a via point is passed when the feet's midpoint comes
+            this close [m].
+        snap: largest distance a lattice target is moved to reach a patch [m].
+        weight: inflation ε of the heuristic (weighted A*, cost ≤ ε × optimal).
+        resolution: lattice cell of the closed set, position [m].
+        yaw_resolution: lattice cell of the closed set, yaw [rad].
+        max_expansions: the search gives up after expanding this many footsteps.
+        time_limit: the search gives up after this wall time [s].
+        w_step: cost of one footstep.
+        w_height: cost per metre of height change [1/m].
+        w_nominal: cost per metre of departure from the nominal step [1/m].
+        w_yaw: cost per radian of yaw change [1/rad].
+        w_edge: cost of a footstep on the edge of its reduced patch (falls
+            linearly to 0 at ``comfort``).
+    """
+
+    step_length: float = 0.25
+    step_width: float = 0.2
+    t_ds: float = 0.4
+    t_ss: float = 0.6
+    first: Side = "left"
+    t_init: float = 1.0
+    final_stand: float = 1.0
+    margin: float = 0.001
+    comfort: float = 0.04
+    goal_tolerance: float = 0.05
+    yaw_tolerance: float = 0.1
+    via_tolerance: float = 0.2
+    snap: float = 0.15
+    weight: float = 2.0
+    resolution: float = 0.03
+    yaw_resolution: float = 0.1
+    max_expansions: int = 20000
+    time_limit: float = 5.0
+    w_step: float = 1.0
+    w_height: float = 4.0
+    w_nominal: float = 1.5
+    w_yaw: float = 1.0
+    w_edge: float = 0.3

@@ -1,0 +1,394 @@
+"""Footstep planning: weighted A* on a footstep lattice over the world's patches.
+
+Method. The nodes are footsteps (x, y, θ, side, patch). From a stance footstep
+the next footstep, of the other side, must lie in the kinematic region (12) of
+the stance footstep, and in a reduced patch shrunk by the margin whose height
+differs by at most the height bounds; both sets are convex, so their
+intersection Q is a convex polygon (exact, no sampling). The successors are a
+small lattice of nominal steps (forward advances and widths spanning the
+kinematic region, and yaw changes spanning the yaw bounds, plus the step that
+lands on the goal) each *snapped* to its nearest point of Q: every successor
+satisfies (12) and lies on its patch by construction, and a footstep that must
+sit on the very edge of a tread (Talos' stairs leave 3 mm) is found without a
+fine lattice. Timings are the nominal ones, which must lie within (13). The
+cost of a footstep is w_step plus terms for the height change, the departure
+from the nominal step, the yaw change and the closeness to a patch edge; the
+heuristic is the number of maximal steps to the goal (distance and yaw),
+inflated by ε (weighted A*: the plan costs at most ε times the optimum). The
+closed set is a lattice of cells (``resolution``, ``yaw_resolution``).
+
+Why this method. It is the approach of IHMC's planner for Atlas and Valkyrie
+(Griffin et al., 2019: A* over a footstep lattice snapped to planar regions)
+and of ROS footstep_planner (ARA*, Hornung et al.): on worlds of convex
+patches it is complete up to the lattice, its result is deterministic (no
+random draws; ties go to the earlier node), and the search is bounded by an
+expansion and a time limit. A patch graph checked first (breadth-first search
+over patches no farther apart than the longest step) refuses a world with no
+route at once, instead of exhausting the lattice. Randomized exploration
+(Marussi et al., 2025) needs a time budget to reach a good plan, and
+mixed-integer planning over convex patches (Deits & Tedrake, 2014) a MIQP
+solver; both are slower to return on these worlds.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from fapa.errors import NoPlanError, PlanError
+from fapa.plan import Footstep, Plan, Side, rotation, validate_plan
+from fapa.planner.params import PlannerParams, Pose
+from fapa.planner.regions import clip, kinematic_halfplanes, nearest_points, reach, shrunk_patch
+from fapa.robot import RobotParams
+from fapa.world import World
+
+_KIN_TOL = 1e-6
+"""The kinematic region is tightened by this much so plans pass validation [m]."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Node:
+    step: Footstep
+    patch: int
+    g: float
+    parent: _Node | None
+
+
+@dataclass(frozen=True)
+class _Target:
+    """Where a search segment ends: a point, the yaw to arrive with, and whether it is required."""
+
+    pose: Pose
+    yaw: float
+    strict: bool
+
+    @staticmethod
+    def towards(pose: Pose, origin: tuple[float, float]) -> _Target:
+        """The pose's yaw when given, else the direction from ``origin`` to it."""
+        if pose.theta is not None:
+            return _Target(pose, pose.theta, True)
+        dx, dy = pose.x - origin[0], pose.y - origin[1]
+        yaw = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-9 else 0.0
+        return _Target(pose, yaw, False)
+
+
+def _other(side: Side) -> Side:
+    return "right" if side == "left" else "left"
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _lateral(side: Side) -> float:
+    return 1.0 if side == "left" else -1.0
+
+
+class FootstepPlanner:
+    """Plans footsteps from a start pose to a goal over one world for one robot.
+
+    Build once per world and robot (the patch graph and the lattice), then call
+    :meth:`plan` for any start and goal.
+    """
+
+    def __init__(self, world: World, robot: RobotParams, params: PlannerParams) -> None:
+        b = robot.bounds
+        for name, lo, hi in (("t_ds", b.t_ds_min, b.t_ds_max), ("t_ss", b.t_ss_min, b.t_ss_max)):
+            v = getattr(params, name)
+            if not lo <= v <= hi:
+                raise PlanError(f"planner: {name} = {v} s outside the robot's bounds [{lo}, {hi}]")
+        if params.final_stand < 0.0:
+            raise PlanError(f"planner: final_stand = {params.final_stand} s is negative")
+        self.world, self.robot, self.params = world, robot, params
+        self.reach = reach(robot)
+        self._shrunk = [shrunk_patch(p, params.margin) for p in world.patches]
+        self._neighbours = self._patch_graph()
+        self._offsets = {s: self._lattice(s) for s in ("left", "right")}
+        self._forward = float(np.max(self._offsets["left"][:, 0]))
+        ymin = float(np.min(robot.kinematic_region[:, 1]))
+        ymax = float(np.max(robot.kinematic_region[:, 1]))
+        self._width = min(max(params.step_width, ymin + 1e-3), ymax - 1e-3)
+        db = (b.dtheta_min, 0.5 * b.dtheta_min, 0.0, 0.5 * b.dtheta_max, b.dtheta_max)
+        self._yaws = tuple(sorted(set(db)))
+
+    def _patch_graph(self) -> list[tuple[int, ...]]:
+        """For each patch, itself and the patches one step can reach (height and distance)."""
+        b = self.robot.bounds
+        polys = [Polygon(v) if len(v) else None for v in self._shrunk]
+        out = []
+        for i, pi in enumerate(self.world.patches):
+            row = [i] if polys[i] is not None else []
+            for j, pj in enumerate(self.world.patches):
+                if j == i or polys[i] is None or polys[j] is None:
+                    continue
+                if b.dz_min <= pj.z - pi.z <= b.dz_max and (
+                    shapely.distance(polys[i], polys[j]) <= self.reach
+                ):
+                    row.append(j)
+            out.append(tuple(row))
+        return out
+
+    def _lattice(self, side: Side) -> np.ndarray:
+        """Nominal step offsets (N, 2) [m] in the stance frame for a footstep of ``side``."""
+        verts = self.robot.region_for(side)
+        ys = np.abs(verts[:, 1])
+        nominal = min(max(self.params.step_width, ys.min()), ys.max())
+        widths = sorted({nominal, 0.5 * (ys.min() + ys.max())})
+        pts = []
+        poly = Polygon(verts * [1.0, _lateral(side)])  # the left region
+        for w in widths:
+            line = shapely.intersection(poly, shapely.LineString([(-9.0, w), (9.0, w)]))
+            if line.is_empty:
+                continue
+            x_lo, _, x_hi, _ = line.bounds
+            for x in (x_lo, 0.0, 0.25 * x_hi, 0.5 * x_hi, 0.75 * x_hi, x_hi):
+                pts.append((x, _lateral(side) * w))
+        return np.array(pts)
+
+    # -- the search --------------------------------------------------------------
+
+    def plan(self, start: Pose, goal: Pose, via: Sequence[Pose] = ()) -> Plan:
+        """A plan from ``start`` through each ``via`` point to ``goal``, validated.
+
+        Raises:
+            PlanError: the start's feet are off the patches or a timing is out of bounds.
+            NoPlanError: no plan exists or none was found within the limits (names why).
+        """
+        p = self.params
+        feet = self._start_feet(start)
+        self._check_route(feet[1], [*via, goal])
+        node = _Node(feet[1].step, feet[1].patch, 0.0, None)
+        deadline = time.perf_counter() + p.time_limit
+        origin = (start.x, start.y)
+        for k, pose in enumerate([*via, goal]):
+            target = _Target.towards(pose, origin)
+            node = self._search(node, target, final=k == len(via), deadline=deadline)
+            origin = (pose.x, pose.y)
+        path: list[Footstep] = []
+        n: _Node | None = node
+        while n is not None and n.parent is not None:
+            path.append(n.step)
+            n = n.parent
+        path.reverse()
+        last = Footstep(**{**vars(path[-1]), "t_ss": p.final_stand})
+        steps = (feet[0].step, feet[1].step, *path[:-1], last)
+        plan = Plan(steps, p.t_init)
+        validate_plan(plan, self.world, self.robot)
+        return plan
+
+    def _start_feet(self, start: Pose) -> tuple[_Node, _Node]:
+        p = self.params
+        theta = 0.0 if start.theta is None else start.theta
+        out = []
+        for side, t_ds, t_ss in ((p.first, 0.0, 0.0), (_other(p.first), p.t_ds, p.t_ss)):
+            xy = np.array([start.x, start.y]) + rotation(theta) @ np.array(
+                [0.0, 0.5 * _lateral(side) * self._width]
+            )
+            patch = self.world.patch_at(xy)
+            if patch is None:
+                raise PlanError(
+                    f"planner: the start's {side} foot at ({xy[0]:.3f}, {xy[1]:.3f}) is not on any "
+                    f"patch (reduced by the foot radius {self.world.foot_radius:.4f} m); move start"
+                )
+            step = Footstep(float(xy[0]), float(xy[1]), patch.z, theta, t_ds, t_ss, side)
+            out.append(_Node(step, patch.index, 0.0, None))
+        return out[0], out[1]
+
+    def _check_route(self, stance: _Node, targets: Sequence[Pose]) -> None:
+        """Refuse at once when no chain of patches joins the start to every target."""
+        seen, todo = {stance.patch}, [stance.patch]
+        while todo:
+            for j in self._neighbours[todo.pop()]:
+                if j not in seen:
+                    seen.add(j)
+                    todo.append(j)
+        b = self.robot.bounds
+        for t in targets:
+            near = [
+                i
+                for i, v in enumerate(self._shrunk)
+                if len(v) and shapely.distance(Polygon(v), shapely.Point(t.x, t.y)) <= self._width
+            ]
+            if not near:
+                raise NoPlanError(
+                    f"planner: no patch lies within {self._width:.2f} m of the target "
+                    f"({t.x:.3f}, {t.y:.3f}); the feet cannot stand there"
+                )
+            if not seen.intersection(near):
+                raise NoPlanError(
+                    f"planner: no route to ({t.x:.3f}, {t.y:.3f}): the patches reachable from the "
+                    f"start are separated from it by a gap wider than the longest step "
+                    f"({self.reach:.3f} m) or a height change outside [{b.dz_min}, {b.dz_max}] m"
+                )
+
+    def _search(self, start: _Node, target: _Target, final: bool, deadline: float) -> _Node:
+        p = self.params
+        heap: list[tuple[float, int, _Node, bool]] = [(0.0, 0, start, False)]
+        best: dict[tuple[int, int, int, str], float] = {}
+        closed: set[tuple[int, int, int, str]] = set()
+        counter, expansions = 1, 0
+        closest = (math.inf, start)
+        while heap:
+            _, _, node, done = heapq.heappop(heap)
+            if done:
+                return node
+            key = self._key(node.step)
+            if key in closed:
+                continue
+            closed.add(key)
+            expansions += 1
+            d = self._centre_distance(node.step, target)
+            closest = min(closest, (d, node), key=lambda c: c[0])
+            if not final and d <= p.via_tolerance:
+                return node
+            if expansions > p.max_expansions or time.perf_counter() > deadline:
+                why = (
+                    f"{p.max_expansions} expansions"
+                    if expansions > p.max_expansions
+                    else f"the time limit of {p.time_limit} s"
+                )
+                raise NoPlanError(
+                    f"planner: no plan to ({target.pose.x:.3f}, {target.pose.y:.3f}) within {why}; "
+                    f"the closest footstep came {closest[0]:.3f} m from it"
+                )
+            if final:
+                closing = self._closing(node, target)
+                if closing is not None:
+                    heapq.heappush(heap, (closing.g, counter, closing, True))
+                    counter += 1
+            for succ in self._successors(node, target):
+                k = self._key(succ.step)
+                if k in closed or succ.g >= best.get(k, math.inf):
+                    continue
+                best[k] = succ.g
+                f = succ.g + p.weight * self._heuristic(succ.step, target)
+                heapq.heappush(heap, (f, counter, succ, False))
+                counter += 1
+        raise NoPlanError(
+            f"planner: no plan to ({target.pose.x:.3f}, {target.pose.y:.3f}): all {expansions} footsteps "
+            f"reachable from the start were explored; the closest came {closest[0]:.3f} m from it"
+        )
+
+    def _key(self, f: Footstep) -> tuple[int, int, int, str]:
+        p = self.params
+        return (
+            round(f.x / p.resolution),
+            round(f.y / p.resolution),
+            round(f.theta / p.yaw_resolution),
+            f.side,
+        )
+
+    def _centre(self, f: Footstep) -> np.ndarray:
+        """Midpoint of the feet were the other foot beside f at the nominal width [m]."""
+        off = rotation(f.theta) @ np.array([0.0, -0.5 * _lateral(f.side) * self._width])
+        return np.array([f.x, f.y]) + off
+
+    def _centre_distance(self, f: Footstep, target: _Target) -> float:
+        c = self._centre(f)
+        return target.pose.distance(float(c[0]), float(c[1]))
+
+    def _heuristic(self, f: Footstep, target: _Target) -> float:
+        """Steps still needed: distance over the longest forward step, and yaw over its bound."""
+        b = self.robot.bounds
+        steps = self._centre_distance(f, target) / self._forward
+        if target.strict:
+            steps = max(steps, abs(_wrap(target.yaw - f.theta)) / b.dtheta_max)
+        return self.params.w_step * steps
+
+    def _target_yaw(self, f: Footstep, target: _Target) -> float:
+        """Yaw change toward the target's direction, or its yaw within two steps of it [rad]."""
+        b = self.robot.bounds
+        c = self._centre(f)
+        t = target.pose
+        if t.distance(float(c[0]), float(c[1])) < 2.0 * self._forward:
+            want = target.yaw
+        else:
+            want = math.atan2(t.y - c[1], t.x - c[0])
+        return min(max(_wrap(want - f.theta), b.dtheta_min), b.dtheta_max)
+
+    def _successors(self, node: _Node, target: _Target) -> list[_Node]:
+        """Lattice targets snapped into (kinematic region ∩ shrunk patch), every near patch."""
+        p, s = self.params, node.step
+        side = _other(s.side)
+        rot = rotation(s.theta)
+        dyaw = self._target_yaw(s, target)
+        yaws = sorted({*self._yaws, dyaw})
+        goal_yaw = s.theta + dyaw
+        goal_foot = np.array([target.pose.x, target.pose.y]) + rotation(goal_yaw) @ np.array(
+            [0.0, 0.5 * _lateral(side) * self._width]
+        )
+        targets = np.vstack([self._offsets[side] @ rot.T + [s.x, s.y], goal_foot[None, :]])
+        A, b = kinematic_halfplanes(s, self.robot, _KIN_TOL)
+        nominal = np.array([p.step_length, _lateral(side) * p.step_width])
+        out = []
+        for j in self._neighbours[node.patch]:
+            q_poly = clip(self._shrunk[j], A, b)
+            if not len(q_poly):
+                continue
+            q, dist = nearest_points(q_poly, targets)
+            q = q[dist <= p.snap]
+            if not len(q):
+                continue
+            q = np.unique(np.round(q, 6), axis=0)
+            patch = self.world.patches[j]
+            edge = np.min(patch.b[None, :] - q @ patch.A.T, axis=1)
+            local = (q - [s.x, s.y]) @ rot
+            base = (
+                node.g
+                + p.w_step
+                + p.w_height * abs(patch.z - s.z)
+                + p.w_nominal * np.linalg.norm(local - nominal, axis=1)
+                + p.w_edge * np.clip(1.0 - edge / p.comfort, 0.0, 1.0)
+            )
+            for xy, cost in zip(q, base, strict=True):
+                for dy in yaws:
+                    step = Footstep(
+                        float(xy[0]), float(xy[1]), patch.z, s.theta + dy, p.t_ds, p.t_ss, side
+                    )
+                    out.append(_Node(step, j, float(cost) + p.w_yaw * abs(dy), node))
+        return out
+
+    def _closing(self, node: _Node, target: _Target) -> _Node | None:
+        """The final footstep beside ``node`` when the feet then stand at the goal."""
+        p, s = self.params, node.step
+        b = self.robot.bounds
+        if target.strict and abs(_wrap(target.yaw - s.theta)) > p.yaw_tolerance:
+            return None
+        side = _other(s.side)
+        want = np.array([s.x, s.y]) + rotation(s.theta) @ np.array(
+            [0.0, _lateral(side) * self._width]
+        )
+        A, bk = kinematic_halfplanes(s, self.robot, _KIN_TOL)
+        for j in self._neighbours[node.patch]:
+            patch = self.world.patches[j]
+            if not b.dz_min <= patch.z - s.z <= b.dz_max:
+                continue
+            q_poly = clip(self._shrunk[j], A, bk)
+            if not len(q_poly):
+                continue
+            q, dist = nearest_points(q_poly, want[None, :])
+            mid = 0.5 * (q[0] + [s.x, s.y])
+            if dist[0] <= p.goal_tolerance and target.pose.distance(*mid) <= p.goal_tolerance:
+                step = Footstep(float(q[0, 0]), float(q[0, 1]), patch.z, s.theta, p.t_ds, 0.0, side)
+                g = node.g + p.w_step + p.w_height * abs(patch.z - s.z)
+                return _Node(step, j, g, node)
+        return None
+
+
+def plan_footsteps(
+    world: World,
+    robot: RobotParams,
+    start: Pose,
+    goal: Pose,
+    via: Sequence[Pose] = (),
+    params: PlannerParams | None = None,
+) -> Plan:
+    """A validated footstep plan from ``start`` to ``goal`` (see :class:`FootstepPlanner`)."""
+    return FootstepPlanner(world, robot, params or PlannerParams()).plan(start, goal, via)
