@@ -162,8 +162,8 @@ def _draws(rng: np.random.Generator, nominal: float, jitter: float, n: int) -> l
 class StairsUp(_Kind):
     name = "stairs-up"
     description = "a straight staircase up, landings at both ends"
-    defaults = _STAIR_DEFAULTS
-    docs = _STAIR_DOCS
+    defaults: ClassVar[dict[str, float]] = _STAIR_DEFAULTS
+    docs: ClassVar[dict[str, str]] = _STAIR_DOCS
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n = int(p["count"])
@@ -175,8 +175,8 @@ class StairsUp(_Kind):
 class StairsDown(_Kind):
     name = "stairs-down"
     description = "a straight staircase down from a platform"
-    defaults = _STAIR_DEFAULTS
-    docs = _STAIR_DOCS
+    defaults: ClassVar[dict[str, float]] = _STAIR_DEFAULTS
+    docs: ClassVar[dict[str, str]] = _STAIR_DOCS
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n = int(p["count"])
@@ -189,8 +189,8 @@ class StairsDown(_Kind):
 class UpDown(_Kind):
     name = "up-down"
     description = "stairs up to a platform and down the other side"
-    defaults = {**_STAIR_DEFAULTS, "top": 1.0}
-    docs = {**_STAIR_DOCS, "top": "length of the top platform [m]"}
+    defaults: ClassVar[dict[str, float]] = {**_STAIR_DEFAULTS, "top": 1.0}
+    docs: ClassVar[dict[str, str]] = {**_STAIR_DOCS, "top": "length of the top platform [m]"}
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n = int(p["count"])
@@ -204,8 +204,13 @@ class UpDown(_Kind):
 class TurningStairs(_Kind):
     name = "turning-stairs"
     description = "a staircase up that turns by `turn` per stair, left or right (seeded)"
-    defaults = {**_STAIR_DEFAULTS, "count": 6, "depth": 0.5, "turn": 0.12}
-    docs = {**_STAIR_DOCS, "turn": "heading change per stair [rad]"}
+    defaults: ClassVar[dict[str, float]] = {
+        **_STAIR_DEFAULTS,
+        "count": 6,
+        "depth": 0.5,
+        "turn": 0.12,
+    }
+    docs: ClassVar[dict[str, str]] = {**_STAIR_DOCS, "turn": "heading change per stair [rad]"}
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n, w, land = int(p["count"]), p["width"], p["landing"]
@@ -234,8 +239,15 @@ class TurningStairs(_Kind):
 class RandomHeights(_Kind):
     name = "random-heights"
     description = "a field of square cells of random heights"
-    defaults = {"count": 8, "rows": 3, "cell": 0.5, "rise": 0.06, "landing": 1.0, "yaw": 0.5}
-    docs = {
+    defaults: ClassVar[dict[str, float]] = {
+        "count": 8,
+        "rows": 3,
+        "cell": 0.5,
+        "rise": 0.06,
+        "landing": 1.0,
+        "yaw": 0.5,
+    }
+    docs: ClassVar[dict[str, str]] = {
         "count": "cells along the walk",
         "rows": "cells across",
         "cell": "side of a cell [m]",
@@ -265,7 +277,7 @@ class RandomHeights(_Kind):
 class SteppingStones(_Kind):
     name = "stepping-stones"
     description = "two staggered rows of square stones, one per foot"
-    defaults = {
+    defaults: ClassVar[dict[str, float]] = {
         "count": 6,
         "size": 0.4,
         "gap": 0.1,
@@ -275,7 +287,7 @@ class SteppingStones(_Kind):
         "landing": 1.0,
         "yaw": 0.5,
     }
-    docs = {
+    docs: ClassVar[dict[str, str]] = {
         "count": "stones per row",
         "size": "side of a stone [m]",
         "gap": "gap between consecutive stones of a row [m]",

@@ -72,7 +72,7 @@ class PlannerParams:
     final_stand: float = 1.0
     margin: float = 0.001
     comfort: float = 0.04
-    goal_tolerance: float = 0.05
+    goal_tolerance: float = 0.1
     yaw_tolerance: float = 0.1
     via_tolerance: float = 0.2
     snap: float = 0.15

@@ -22,7 +22,7 @@ _EPS = 1e-12
 
 def halfplanes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Outward unit normals A (V, 2) and offsets b (V,) of a CCW convex polygon: A p <= b inside."""
-    edges = np.roll(vertices, -1, axis=0) - vertices
+    edges = np.concatenate([vertices[1:], vertices[:1]]) - vertices
     normals = np.column_stack([edges[:, 1], -edges[:, 0]])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     return normals, np.sum(normals * vertices, axis=1)
@@ -68,7 +68,7 @@ def nearest_points(vertices: np.ndarray, targets: np.ndarray) -> tuple[np.ndarra
     A, b = halfplanes(vertices)
     inside = np.all(targets @ A.T <= b[None, :], axis=1)
     start = vertices[None, :, :]
-    edge = (np.roll(vertices, -1, axis=0) - vertices)[None, :, :]
+    edge = (np.concatenate([vertices[1:], vertices[:1]]) - vertices)[None, :, :]
     rel = targets[:, None, :] - start
     u = np.clip(np.sum(rel * edge, axis=2) / np.sum(edge * edge, axis=2), 0.0, 1.0)
     foot = start + u[:, :, None] * edge
@@ -89,7 +89,7 @@ def shrunk_patch(patch: Patch, margin: float) -> np.ndarray:
 def kinematic_halfplanes(
     stance: Footstep, robot: RobotParams, tol: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Half-planes (A, b) of the region (12) for the footstep after ``stance``, tightened by tol [m].
+    """Half-planes (A, b) of region (12) for the footstep after ``stance``, tightened by tol [m].
 
     The next footstep is of the other side; the region is the robot's, placed at
     the stance footstep and turned by its yaw.

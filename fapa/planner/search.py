@@ -109,14 +109,19 @@ class FootstepPlanner:
         self.world, self.robot, self.params = world, robot, params
         self.reach = reach(robot)
         self._shrunk = [shrunk_patch(p, params.margin) for p in world.patches]
+        self._centroids = [p.centroid for p in world.patches]
+        self._radii = [
+            float(np.max(np.hypot(*(p.vertices - c).T)))
+            for p, c in zip(world.patches, self._centroids, strict=True)
+        ]
         self._neighbours = self._patch_graph()
         self._offsets = {s: self._lattice(s) for s in ("left", "right")}
         self._forward = float(np.max(self._offsets["left"][:, 0]))
         ymin = float(np.min(robot.kinematic_region[:, 1]))
         ymax = float(np.max(robot.kinematic_region[:, 1]))
         self._width = min(max(params.step_width, ymin + 1e-3), ymax - 1e-3)
-        db = (b.dtheta_min, 0.5 * b.dtheta_min, 0.0, 0.5 * b.dtheta_max, b.dtheta_max)
-        self._yaws = tuple(sorted(set(db)))
+        # Half the yaw bounds and none; the step toward the target's yaw is added per node.
+        self._yaws = (0.5 * b.dtheta_min, 0.0, 0.5 * b.dtheta_max)
 
     def _patch_graph(self) -> list[tuple[int, ...]]:
         """For each patch, itself and the patches one step can reach (height and distance)."""
@@ -263,17 +268,18 @@ class FootstepPlanner:
                 if closing is not None:
                     heapq.heappush(heap, (closing.g, counter, closing, True))
                     counter += 1
-            for succ in self._successors(node, target):
+            for succ, h in self._successors(node, target):
                 k = self._key(succ.step)
                 if k in closed or succ.g >= best.get(k, math.inf):
                     continue
                 best[k] = succ.g
-                f = succ.g + p.weight * self._heuristic(succ.step, target)
+                f = succ.g + p.weight * h
                 heapq.heappush(heap, (f, counter, succ, False))
                 counter += 1
         raise NoPlanError(
-            f"planner: no plan to ({target.pose.x:.3f}, {target.pose.y:.3f}): all {expansions} footsteps "
-            f"reachable from the start were explored; the closest came {closest[0]:.3f} m from it"
+            f"planner: no plan to ({target.pose.x:.3f}, {target.pose.y:.3f}): all {expansions} "
+            "footsteps reachable from the start were explored; the closest came "
+            f"{closest[0]:.3f} m from it"
         )
 
     def _key(self, f: Footstep) -> tuple[int, int, int, str]:
@@ -294,14 +300,6 @@ class FootstepPlanner:
         c = self._centre(f)
         return target.pose.distance(float(c[0]), float(c[1]))
 
-    def _heuristic(self, f: Footstep, target: _Target) -> float:
-        """Steps still needed: distance over the longest forward step, and yaw over its bound."""
-        b = self.robot.bounds
-        steps = self._centre_distance(f, target) / self._forward
-        if target.strict:
-            steps = max(steps, abs(_wrap(target.yaw - f.theta)) / b.dtheta_max)
-        return self.params.w_step * steps
-
     def _target_yaw(self, f: Footstep, target: _Target) -> float:
         """Yaw change toward the target's direction, or its yaw within two steps of it [rad]."""
         b = self.robot.bounds
@@ -313,22 +311,24 @@ class FootstepPlanner:
             want = math.atan2(t.y - c[1], t.x - c[0])
         return min(max(_wrap(want - f.theta), b.dtheta_min), b.dtheta_max)
 
-    def _successors(self, node: _Node, target: _Target) -> list[_Node]:
-        """Lattice targets snapped into (kinematic region ∩ shrunk patch), every near patch."""
+    def _successors(self, node: _Node, target: _Target) -> list[tuple[_Node, float]]:
+        """Lattice targets snapped into (kinematic region ∩ shrunk patch), with their heuristic."""
         p, s = self.params, node.step
         side = _other(s.side)
         rot = rotation(s.theta)
         dyaw = self._target_yaw(s, target)
         yaws = sorted({*self._yaws, dyaw})
-        goal_yaw = s.theta + dyaw
-        goal_foot = np.array([target.pose.x, target.pose.y]) + rotation(goal_yaw) @ np.array(
+        goal_foot = np.array([target.pose.x, target.pose.y]) + rotation(s.theta + dyaw) @ np.array(
             [0.0, 0.5 * _lateral(side) * self._width]
         )
         targets = np.vstack([self._offsets[side] @ rot.T + [s.x, s.y], goal_foot[None, :]])
         A, b = kinematic_halfplanes(s, self.robot, _KIN_TOL)
         nominal = np.array([p.step_length, _lateral(side) * p.step_width])
+        here = np.array([s.x, s.y])
         out = []
         for j in self._neighbours[node.patch]:
+            if np.hypot(*(self._centroids[j] - here)) - self._radii[j] > self.reach:
+                continue
             q_poly = clip(self._shrunk[j], A, b)
             if not len(q_poly):
                 continue
@@ -339,7 +339,7 @@ class FootstepPlanner:
             q = np.unique(np.round(q, 6), axis=0)
             patch = self.world.patches[j]
             edge = np.min(patch.b[None, :] - q @ patch.A.T, axis=1)
-            local = (q - [s.x, s.y]) @ rot
+            local = (q - here) @ rot
             base = (
                 node.g
                 + p.w_step
@@ -347,19 +347,38 @@ class FootstepPlanner:
                 + p.w_nominal * np.linalg.norm(local - nominal, axis=1)
                 + p.w_edge * np.clip(1.0 - edge / p.comfort, 0.0, 1.0)
             )
-            for xy, cost in zip(q, base, strict=True):
-                for dy in yaws:
+            for dy in yaws:
+                theta = s.theta + dy
+                h = self._heuristics(q, theta, side, target)
+                g = base + p.w_yaw * abs(dy)
+                for xy, gk, hk in zip(q, g, h, strict=True):
                     step = Footstep(
-                        float(xy[0]), float(xy[1]), patch.z, s.theta + dy, p.t_ds, p.t_ss, side
+                        float(xy[0]), float(xy[1]), patch.z, theta, p.t_ds, p.t_ss, side
                     )
-                    out.append(_Node(step, j, float(cost) + p.w_yaw * abs(dy), node))
+                    out.append((_Node(step, j, float(gk), node), float(hk)))
         return out
+
+    def _heuristics(self, q: np.ndarray, theta: float, side: Side, target: _Target) -> np.ndarray:
+        """Steps still needed from footsteps at q (N, 2) with one yaw and side.
+
+        The distance of the feet's midpoint to the target over the longest forward
+        step and, for a required yaw, the yaw error over its bound.
+        """
+        off = rotation(theta) @ np.array([0.0, -0.5 * _lateral(side) * self._width])
+        d = np.hypot(*(q + off - [target.pose.x, target.pose.y]).T)
+        steps = d / self._forward
+        if target.strict:
+            yaw = abs(_wrap(target.yaw - theta)) / self.robot.bounds.dtheta_max
+            steps = np.maximum(steps, yaw)
+        return self.params.w_step * steps
 
     def _closing(self, node: _Node, target: _Target) -> _Node | None:
         """The final footstep beside ``node`` when the feet then stand at the goal."""
         p, s = self.params, node.step
         b = self.robot.bounds
         if target.strict and abs(_wrap(target.yaw - s.theta)) > p.yaw_tolerance:
+            return None
+        if self._centre_distance(s, target) > 2.0 * p.goal_tolerance:
             return None
         side = _other(s.side)
         want = np.array([s.x, s.y]) + rotation(s.theta) @ np.array(

@@ -64,7 +64,9 @@ def _pose(value: Any, where: str) -> Pose:
     if ok:
         ok = all(_finite(v) for v in value)
     if not ok:
-        raise SceneError(f"{where}: expected [x, y] or [x, y, theta] (finite numbers), got {value!r}")
+        raise SceneError(
+            f"{where}: expected [x, y] or [x, y, theta] (finite numbers), got {value!r}"
+        )
     theta = float(value[2]) if len(value) == 3 else None
     return Pose(float(value[0]), float(value[1]), theta)
 
