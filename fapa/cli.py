@@ -100,6 +100,20 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="plot a sweep's results (PNG files in its folder)")
     pl.add_argument("dir", type=Path, metavar="DIR", help="output folder of fapa sweep")
 
+    wo = sub.add_parser("world", help="write a generated world (a scene file for the planner)")
+    wo.add_argument("kind", nargs="?", default=None, help="kind of world (see fapa worlds)")
+    wo.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    wo.add_argument("--out", type=Path, default=None, metavar="FILE", help="scene file to write")
+    wo.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a parameter of the kind, repeatable",
+    )
+    wo.add_argument("--list", action="store_true", help="list the kinds and their parameters")
+    sub.add_parser("worlds", help="list the kinds of generated world and their parameters")
+
     sub.add_parser("scenes", help="list the shipped scenes")
     sub.add_parser("robots", help="list the shipped robots")
     return parser
@@ -202,6 +216,36 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_world(args: argparse.Namespace) -> int:
+    from fapa.worlds import KINDS, generate, parse_param, write_scene
+
+    if args.list:
+        return _cmd_worlds()
+    if args.kind is None or args.out is None:
+        raise InputError(
+            f"fapa world needs KIND and --out FILE (kinds: {', '.join(KINDS)}), or --list"
+        )
+    params = dict(parse_param(spec) for spec in args.param)
+    world = generate(args.kind, args.seed, params)
+    path = write_scene(world, args.out)
+    gx, gy, _ = world.goal
+    print(
+        f"{path}: {args.kind} world, seed {args.seed}, {len(world.blocks)} blocks, "
+        f"goal ({gx:.3f}, {gy:.3f})"
+    )
+    return EXIT_OK
+
+
+def _cmd_worlds() -> int:
+    from fapa.worlds import KINDS
+
+    for name, k in KINDS.items():
+        print(f"{name:<16}  {k.description}")
+        for p, default in k.defaults.items():
+            print(f"    {p}={default:g}  {k.docs[p]}")
+    return EXIT_OK
+
+
 def _cmd_scenes() -> int:
     from fapa.scene import available_scenes
 
@@ -235,6 +279,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_sweep(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if args.command == "world":
+            return _cmd_world(args)
+        if args.command == "worlds":
+            return _cmd_worlds()
         if args.command == "scenes":
             return _cmd_scenes()
         if args.command == "robots":

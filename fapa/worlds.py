@@ -60,7 +60,7 @@ class GeneratedWorld:
 
     def to_toml(self) -> str:
         """The scene file's text."""
-        args = " ".join(f"--param {k}={_fmt(v)}" for k, v in sorted(self.params.items()))
+        args = " ".join(f"--param {k}={v:g}" for k, v in sorted(self.params.items()))
         lines = [
             f"# fapa world {self.kind} --seed {self.seed} {args}",
             f'description = "Generated {self.kind} world (seed {self.seed}), planned to its goal"',

@@ -5,7 +5,9 @@ the patches. :func:`snap_walk` keeps every footstep that lies on a patch at its
 height and in the kinematic region of the footstep before it, unchanged; one
 that does not moves to the nearest point of (reduced patch shrunk by the
 margin) ∩ (kinematic region of the previous footstep) over the patches within
-the height bounds, and takes that patch's height. When no such point exists it
+the height bounds (those at its own height first), and takes that patch's
+height. Moving a footstep can push the next one out of its region: it is then
+moved in turn. When no such point exists it
 refuses, naming the footstep and how far it misses, and points at the planner.
 """
 
@@ -72,10 +74,13 @@ def snap_walk(plan: Plan, world: World, robot: RobotParams, margin: float = 0.00
 def _move(
     prev: Footstep, f: Footstep, world: World, robot: RobotParams, margin: float
 ) -> Footstep | None:
-    """f moved to the nearest admissible point after ``prev``, or None."""
+    """f moved to the nearest admissible point after ``prev``, or None.
+
+    A patch at f's own height (the block under it) is preferred to the others.
+    """
     b = robot.bounds
     A, bk = kinematic_halfplanes(prev, robot, _KIN_TOL)
-    best: tuple[float, Footstep] | None = None
+    best: tuple[bool, float, Footstep] | None = None
     target = np.array([[f.x, f.y]])
     for patch in world.patches:
         if not b.dz_min <= patch.z - prev.z <= b.dz_max:
@@ -84,10 +89,11 @@ def _move(
         if not len(region):
             continue
         q, dist = nearest_points(region, target)
-        if best is None or dist[0] < best[0]:
+        rank = (abs(patch.z - f.z) > 1e-3, float(dist[0]))
+        if best is None or rank < best[:2]:
             moved = replace(f, x=float(q[0, 0]), y=float(q[0, 1]), z=patch.z)
-            best = (float(dist[0]), moved)
-    return None if best is None else best[1]
+            best = (*rank, moved)
+    return None if best is None else best[2]
 
 
 def _miss(world: World, f: Footstep) -> float:
