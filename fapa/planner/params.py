@@ -76,7 +76,7 @@ class PlannerParams:
     yaw_tolerance: float = 0.1
     via_tolerance: float = 0.2
     snap: float = 0.15
-    weight: float = 2.0
+    weight: float = 3.0
     resolution: float = 0.03
     yaw_resolution: float = 0.1
     max_expansions: int = 20000

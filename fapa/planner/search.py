@@ -53,12 +53,25 @@ _KIN_TOL = 1e-6
 """The kinematic region is tightened by this much so plans pass validation [m]."""
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class _Node:
-    step: Footstep
+    """A footstep of the search: pose, side, patch, cost so far and the footstep before."""
+
+    x: float
+    y: float
+    z: float
+    theta: float
+    side: Side
     patch: int
     g: float
     parent: _Node | None
+
+    @staticmethod
+    def of(f: Footstep, patch: int) -> _Node:
+        return _Node(f.x, f.y, f.z, f.theta, f.side, patch, 0.0, None)
+
+    def footstep(self, t_ds: float, t_ss: float) -> Footstep:
+        return Footstep(self.x, self.y, self.z, self.theta, t_ds, t_ss, self.side)
 
 
 @dataclass(frozen=True)
@@ -77,6 +90,10 @@ class _Target:
         dx, dy = pose.x - origin[0], pose.y - origin[1]
         yaw = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-9 else 0.0
         return _Target(pose, yaw, False)
+
+
+_Successors = tuple[int, float, float, Side, np.ndarray, np.ndarray, np.ndarray]
+"""Successors on one patch with one yaw: patch, z, θ, side, points (N, 2), costs g, heuristics h."""
 
 
 def _other(side: Side) -> Side:
@@ -168,22 +185,26 @@ class FootstepPlanner:
         """
         p = self.params
         feet = self._start_feet(start)
-        self._check_route(feet[1], [*via, goal])
-        node = _Node(feet[1].step, feet[1].patch, 0.0, None)
+        self._check_route(feet[1].patch, [*via, goal])
+        node = feet[1]
         deadline = time.perf_counter() + p.time_limit
         origin = (start.x, start.y)
         for k, pose in enumerate([*via, goal]):
             target = _Target.towards(pose, origin)
             node = self._search(node, target, final=k == len(via), deadline=deadline)
             origin = (pose.x, pose.y)
-        path: list[Footstep] = []
+        path: list[_Node] = []
         n: _Node | None = node
         while n is not None and n.parent is not None:
-            path.append(n.step)
+            path.append(n)
             n = n.parent
         path.reverse()
-        last = Footstep(**{**vars(path[-1]), "t_ss": p.final_stand})
-        steps = (feet[0].step, feet[1].step, *path[:-1], last)
+        steps = (
+            feet[0].footstep(0.0, 0.0),
+            feet[1].footstep(p.t_ds, p.t_ss),
+            *(f.footstep(p.t_ds, p.t_ss) for f in path[:-1]),
+            path[-1].footstep(p.t_ds, p.final_stand),
+        )
         plan = Plan(steps, p.t_init)
         validate_plan(plan, self.world, self.robot)
         return plan
@@ -192,7 +213,7 @@ class FootstepPlanner:
         p = self.params
         theta = 0.0 if start.theta is None else start.theta
         out = []
-        for side, t_ds, t_ss in ((p.first, 0.0, 0.0), (_other(p.first), p.t_ds, p.t_ss)):
+        for side in (p.first, _other(p.first)):
             xy = np.array([start.x, start.y]) + rotation(theta) @ np.array(
                 [0.0, 0.5 * _lateral(side) * self._width]
             )
@@ -202,13 +223,14 @@ class FootstepPlanner:
                     f"planner: the start's {side} foot at ({xy[0]:.3f}, {xy[1]:.3f}) is not on any "
                     f"patch (reduced by the foot radius {self.world.foot_radius:.4f} m); move start"
                 )
-            step = Footstep(float(xy[0]), float(xy[1]), patch.z, theta, t_ds, t_ss, side)
-            out.append(_Node(step, patch.index, 0.0, None))
+            out.append(
+                _Node(float(xy[0]), float(xy[1]), patch.z, theta, side, patch.index, 0.0, None)
+            )
         return out[0], out[1]
 
-    def _check_route(self, stance: _Node, targets: Sequence[Pose]) -> None:
-        """Refuse at once when no chain of patches joins the start to every target."""
-        seen, todo = {stance.patch}, [stance.patch]
+    def _check_route(self, stance: int, targets: Sequence[Pose]) -> None:
+        """Refuse at once when no chain of patches joins patch ``stance`` to every target."""
+        seen, todo = {stance}, [stance]
         while todo:
             for j in self._neighbours[todo.pop()]:
                 if j not in seen:
@@ -244,12 +266,12 @@ class FootstepPlanner:
             _, _, node, done = heapq.heappop(heap)
             if done:
                 return node
-            key = self._key(node.step)
+            key = self._key(node)
             if key in closed:
                 continue
             closed.add(key)
             expansions += 1
-            d = self._centre_distance(node.step, target)
+            d = self._centre_distance(node, target)
             closest = min(closest, (d, node), key=lambda c: c[0])
             if not final and d <= p.via_tolerance:
                 return node
@@ -268,21 +290,25 @@ class FootstepPlanner:
                 if closing is not None:
                     heapq.heappush(heap, (closing.g, counter, closing, True))
                     counter += 1
-            for succ, h in self._successors(node, target):
-                k = self._key(succ.step)
-                if k in closed or succ.g >= best.get(k, math.inf):
-                    continue
-                best[k] = succ.g
-                f = succ.g + p.weight * h
-                heapq.heappush(heap, (f, counter, succ, False))
-                counter += 1
+            for j, z, theta, side, q, g, h in self._successors(node, target):
+                kt = round(theta / p.yaw_resolution)
+                kxy = np.rint(q / p.resolution).astype(int).tolist()
+                rows = zip(kxy, q.tolist(), g.tolist(), h.tolist(), strict=True)
+                for (kx, ky), (x, y), gk, hk in rows:
+                    k = (kx, ky, kt, side)
+                    if k in closed or gk >= best.get(k, math.inf):
+                        continue
+                    best[k] = gk
+                    succ = _Node(x, y, z, theta, side, j, gk, node)
+                    heapq.heappush(heap, (gk + p.weight * hk, counter, succ, False))
+                    counter += 1
         raise NoPlanError(
             f"planner: no plan to ({target.pose.x:.3f}, {target.pose.y:.3f}): all {expansions} "
             "footsteps reachable from the start were explored; the closest came "
             f"{closest[0]:.3f} m from it"
         )
 
-    def _key(self, f: Footstep) -> tuple[int, int, int, str]:
+    def _key(self, f: _Node) -> tuple[int, int, int, str]:
         p = self.params
         return (
             round(f.x / p.resolution),
@@ -291,16 +317,16 @@ class FootstepPlanner:
             f.side,
         )
 
-    def _centre(self, f: Footstep) -> np.ndarray:
+    def _centre(self, f: _Node) -> np.ndarray:
         """Midpoint of the feet were the other foot beside f at the nominal width [m]."""
         off = rotation(f.theta) @ np.array([0.0, -0.5 * _lateral(f.side) * self._width])
         return np.array([f.x, f.y]) + off
 
-    def _centre_distance(self, f: Footstep, target: _Target) -> float:
+    def _centre_distance(self, f: _Node, target: _Target) -> float:
         c = self._centre(f)
         return target.pose.distance(float(c[0]), float(c[1]))
 
-    def _target_yaw(self, f: Footstep, target: _Target) -> float:
+    def _target_yaw(self, f: _Node, target: _Target) -> float:
         """Yaw change toward the target's direction, or its yaw within two steps of it [rad]."""
         b = self.robot.bounds
         c = self._centre(f)
@@ -311,9 +337,9 @@ class FootstepPlanner:
             want = math.atan2(t.y - c[1], t.x - c[0])
         return min(max(_wrap(want - f.theta), b.dtheta_min), b.dtheta_max)
 
-    def _successors(self, node: _Node, target: _Target) -> list[tuple[_Node, float]]:
+    def _successors(self, node: _Node, target: _Target) -> list[_Successors]:
         """Lattice targets snapped into (kinematic region ∩ shrunk patch), with their heuristic."""
-        p, s = self.params, node.step
+        p, s = self.params, node
         side = _other(s.side)
         rot = rotation(s.theta)
         dyaw = self._target_yaw(s, target)
@@ -322,7 +348,7 @@ class FootstepPlanner:
             [0.0, 0.5 * _lateral(side) * self._width]
         )
         targets = np.vstack([self._offsets[side] @ rot.T + [s.x, s.y], goal_foot[None, :]])
-        A, b = kinematic_halfplanes(s, self.robot, _KIN_TOL)
+        A, b = kinematic_halfplanes(s.footstep(p.t_ds, p.t_ss), self.robot, _KIN_TOL)
         nominal = np.array([p.step_length, _lateral(side) * p.step_width])
         here = np.array([s.x, s.y])
         out = []
@@ -350,12 +376,7 @@ class FootstepPlanner:
             for dy in yaws:
                 theta = s.theta + dy
                 h = self._heuristics(q, theta, side, target)
-                g = base + p.w_yaw * abs(dy)
-                for xy, gk, hk in zip(q, g, h, strict=True):
-                    step = Footstep(
-                        float(xy[0]), float(xy[1]), patch.z, theta, p.t_ds, p.t_ss, side
-                    )
-                    out.append((_Node(step, j, float(gk), node), float(hk)))
+                out.append((j, patch.z, theta, side, q, base + p.w_yaw * abs(dy), h))
         return out
 
     def _heuristics(self, q: np.ndarray, theta: float, side: Side, target: _Target) -> np.ndarray:
@@ -374,7 +395,7 @@ class FootstepPlanner:
 
     def _closing(self, node: _Node, target: _Target) -> _Node | None:
         """The final footstep beside ``node`` when the feet then stand at the goal."""
-        p, s = self.params, node.step
+        p, s = self.params, node
         b = self.robot.bounds
         if target.strict and abs(_wrap(target.yaw - s.theta)) > p.yaw_tolerance:
             return None
@@ -384,7 +405,7 @@ class FootstepPlanner:
         want = np.array([s.x, s.y]) + rotation(s.theta) @ np.array(
             [0.0, _lateral(side) * self._width]
         )
-        A, bk = kinematic_halfplanes(s, self.robot, _KIN_TOL)
+        A, bk = kinematic_halfplanes(s.footstep(p.t_ds, p.t_ss), self.robot, _KIN_TOL)
         for j in self._neighbours[node.patch]:
             patch = self.world.patches[j]
             if not b.dz_min <= patch.z - s.z <= b.dz_max:
@@ -395,9 +416,8 @@ class FootstepPlanner:
             q, dist = nearest_points(q_poly, want[None, :])
             mid = 0.5 * (q[0] + [s.x, s.y])
             if dist[0] <= p.goal_tolerance and target.pose.distance(*mid) <= p.goal_tolerance:
-                step = Footstep(float(q[0, 0]), float(q[0, 1]), patch.z, s.theta, p.t_ds, 0.0, side)
                 g = node.g + p.w_step + p.w_height * abs(patch.z - s.z)
-                return _Node(step, j, g, node)
+                return _Node(float(q[0, 0]), float(q[0, 1]), patch.z, s.theta, side, j, g, node)
         return None
 
 
