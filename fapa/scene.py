@@ -155,9 +155,10 @@ class Scene:
         if first not in ("left", "right"):
             raise SceneError(f"{where}.first: expected 'left' or 'right', got {first!r}")
         try:
+            step_length = _num(p, "step_length", where)
             walk = walk_plan(
                 [[float(a), float(c)] for a, c in wps],
-                step_length=_num(p, "step_length", where),
+                step_length=step_length,
                 step_width=_num(p, "step_width", where),
                 t_ds=_num(p, "t_ds", where),
                 t_ss=_num(p, "t_ss", where),
@@ -166,7 +167,7 @@ class Scene:
                 final_stand=_num(p, "final_stand", where, 1.0),
                 t_init=_num(p, "t_init", where, 1.0),
             )
-            return snap_walk(walk, world, robot)
+            return snap_walk(walk, world, robot, max_move=step_length)
         except (TypeError, ValueError) as exc:
             raise SceneError(f"{where}.waypoints: {exc}") from exc
         except FapaError as exc:

@@ -362,7 +362,8 @@ class FootstepPlanner:
             q = q[dist <= p.snap]
             if not len(q):
                 continue
-            q = np.unique(np.round(q, 6), axis=0)
+            _, first = np.unique(np.round(q, 6), axis=0, return_index=True)
+            q = q[np.sort(first)]  # distinct points, unrounded: rounding could cross an edge
             patch = self.world.patches[j]
             edge = np.min(patch.b[None, :] - q @ patch.A.T, axis=1)
             local = (q - here) @ rot

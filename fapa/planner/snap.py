@@ -6,8 +6,8 @@ height and in the kinematic region of the footstep before it, unchanged; one
 that does not moves to the nearest point of (reduced patch shrunk by the
 margin) ∩ (kinematic region of the previous footstep) over the patches within
 the height bounds (those at its own height first), and takes that patch's
-height. Moving a footstep can push the next one out of its region: it is then
-moved in turn. When no such point exists it
+height, if that point is within ``max_move`` (the step length). Moving a
+footstep can push the next one out of its region: it is then moved in turn. When no such point exists it
 refuses, naming the footstep and how far it misses, and points at the planner.
 """
 
@@ -29,13 +29,16 @@ _KIN_TOL = 1e-6
 _HINT = 'use [plan] generator = "planner" with a goal instead'
 
 
-def snap_walk(plan: Plan, world: World, robot: RobotParams, margin: float = 0.001) -> Plan:
+def snap_walk(
+    plan: Plan, world: World, robot: RobotParams, max_move: float, margin: float = 0.001
+) -> Plan:
     """The plan with its footsteps that miss their patch moved onto one (see the module).
 
     Args:
         plan: a plan from the ``walk`` generator.
         world: the world whose patches the footsteps must lie on.
         robot: gait bounds (kinematic region and height bounds).
+        max_move: a footstep moves by at most this much (the walk's step length) [m].
         margin: a moved footstep lies this far inside its reduced patch [m].
 
     Raises:
@@ -55,15 +58,16 @@ def snap_walk(plan: Plan, world: World, robot: RobotParams, margin: float = 0.00
         if on_patch and kinematic_margin(prev, f, robot) >= 0.0:
             continue
         moved = _move(prev, f, world, robot, margin)
-        if moved is None:
+        if moved is None or np.hypot(moved.x - f.x, moved.y - f.y) > max_move:
             if on_patch:
                 why = f"is outside the kinematic region of footstep {j - 1} by "
                 why += f"{-kinematic_margin(prev, f, robot):.3f} m"
             else:
                 why = f"misses its patch by {_miss(world, f):.3f} m"
             raise PlanError(
-                f"walk generator: footstep {j} at ({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) {why} and "
-                f"no patch point lies within the kinematic bounds of footstep {j - 1}; {_HINT}"
+                f"walk generator: footstep {j} at ({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) {why} and no "
+                f"patch point within the kinematic bounds of footstep {j - 1} lies within "
+                f"{max_move:.3f} m of it; {_HINT}"
             )
         steps[j] = moved
     if steps == list(plan.steps):
