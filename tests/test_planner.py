@@ -107,7 +107,9 @@ def test_goal_yaw_and_via_point_are_honoured(template: RobotParams) -> None:
     )
     last = plan.steps[-1]
     assert abs(last.theta - 0.6) <= PlannerParams().yaw_tolerance + 1e-9
-    centres = [0.5 * (f.position + g.position) for f, g in zip(plan.steps, plan.steps[1:])]
+    centres = [
+        0.5 * (f.position + g.position) for f, g in zip(plan.steps, plan.steps[1:], strict=False)
+    ]
     nearest = min(math.hypot(c[0] - 1.2, c[1] - 0.8) for c in centres)
     # The midpoint of consecutive feet comes within the via tolerance plus half a step.
     assert nearest <= PlannerParams().via_tolerance + 0.15
@@ -159,7 +161,7 @@ def test_bad_start_goal_and_timing_are_refused(template: RobotParams) -> None:
 def test_scene_generator_planner(tmp_path: Path, template: RobotParams) -> None:
     blocks = "[[blocks]]\nx = 1.0\ny = 0.0\nlx = 4.0\nly = 2.0\nz = 0.0\n"
     path = _scene(tmp_path, blocks, 'generator = "planner"\ngoal = [2.0, 0.0]\nt_ss = 0.55')
-    world, plan = load_scene(path).build(template)
+    _, plan = load_scene(path).build(template)
     assert isinstance(plan, Plan) and all(f.t_ss == 0.55 for f in plan.steps[1:-1])
     bad = _scene(tmp_path, blocks, 'generator = "planner"\ngoal = [2.0, 0.0]\nstep_lenght = 0.2')
     with pytest.raises(SceneError, match="step_lenght.*valid: .*step_length"):
@@ -214,7 +216,9 @@ def _rotated(name: str, yaw: float) -> Scene:
         Block(c * b.x - s * b.y, s * b.x + c * b.y, b.lx, b.ly, b.z, b.yaw + yaw) for b in sc.blocks
     )
     plan = dict(sc.plan)
-    plan["waypoints"] = [[round(c * x - s * y, 4), round(s * x + c * y, 4)] for x, y in plan["waypoints"]]
+    plan["waypoints"] = [
+        [round(c * x - s * y, 4), round(s * x + c * y, 4)] for x, y in plan["waypoints"]
+    ]
     return replace(sc, blocks=blocks, plan=plan)
 
 

@@ -7,8 +7,9 @@ that does not moves to the nearest point of (reduced patch shrunk by the
 margin) ∩ (kinematic region of the previous footstep) over the patches within
 the height bounds (those at its own height first), and takes that patch's
 height, if that point is within ``max_move`` (the step length). Moving a
-footstep can push the next one out of its region: it is then moved in turn. When no such point exists it
-refuses, naming the footstep and how far it misses, and points at the planner.
+footstep can push the next one out of its region: it is then moved in turn.
+When no such point exists it refuses, naming the footstep and how far it
+misses, and points at the planner.
 """
 
 from __future__ import annotations
