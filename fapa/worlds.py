@@ -34,6 +34,9 @@ KindName = Literal[
 
 _INT_PARAMS = {"count", "rows"}
 
+_DECIMALS = 6
+"""Decimals of every length [m] and angle [rad] of a generated world."""
+
 Layout = tuple[list[Block], tuple[float, float, float]]
 """Blocks and the goal (x, y, θ) in a kind's local frame [m, m, rad]."""
 
@@ -82,7 +85,7 @@ class GeneratedWorld:
 def _fmt(v: float) -> str:
     if float(v).is_integer() and abs(v) < 1e9:
         return f"{float(v):.1f}"
-    return repr(round(float(v), 6))
+    return repr(round(float(v), _DECIMALS))
 
 
 class _Kind:
@@ -365,12 +368,14 @@ def generate(name: str, seed: int, params: dict[str, float] | None = None) -> Ge
     c, s = math.cos(heading), math.sin(heading)
     blocks = tuple(
         Block(
-            c * b.x - s * b.y,
-            s * b.x + c * b.y,
-            b.lx + _OVERLAP,
-            b.ly + _OVERLAP,
-            b.z,
-            b.yaw + heading,
+            *_rounded(
+                c * b.x - s * b.y,
+                s * b.x + c * b.y,
+                b.lx + _OVERLAP,
+                b.ly + _OVERLAP,
+                b.z,
+                b.yaw + heading,
+            )
         )
         for b in local
     )
@@ -380,9 +385,19 @@ def generate(name: str, seed: int, params: dict[str, float] | None = None) -> Ge
         seed=seed,
         params=p,
         blocks=blocks,
-        start=(0.0, 0.0, heading),
-        goal=(c * gx - s * gy, s * gx + c * gy, gth + heading),
+        start=_pose(0.0, 0.0, heading),
+        goal=_pose(c * gx - s * gy, s * gx + c * gy, gth + heading),
     )
+
+
+def _pose(x: float, y: float, theta: float) -> tuple[float, float, float]:
+    x, y, theta = _rounded(x, y, theta)
+    return x, y, theta
+
+
+def _rounded(*values: float) -> tuple[float, ...]:
+    """Values rounded to 1e-6 (µm, µrad): what the scene file holds, exactly."""
+    return tuple(round(float(v), _DECIMALS) for v in values)
 
 
 def write_scene(world: GeneratedWorld, out: Path) -> Path:
