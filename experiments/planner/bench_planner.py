@@ -6,10 +6,11 @@ planned, the fraction of plans that pass ``validate_plan`` and the planning
 time (planner build + search, the world's patches excluded) median and max.
 It also times the shipped scenes (goal: the walk's last waypoint) and a 10 m
 × 4 m field of random heights, then runs the template plant with F-FAPA and no
-push on the first planned worlds of each kind and reports the fraction that
-completes. Writes the tables to ``results.md`` beside this file (or --out).
+push on the first planned worlds of each kind (and, with --talos-runs, the
+full-body Talos) and reports the fraction that completes. Writes the tables
+to ``results.md`` beside this file (or --out).
 
-    python experiments/planner/bench_planner.py [--seeds 100] [--runs 10]
+    python experiments/planner/bench_planner.py [--seeds 100] [--runs 10] [--talos-runs 0]
 
 Targets: ≥ 95 % planned, 100 % valid, planning ≤ 1 s for the shipped scenes
 and the 10 m × 4 m world; every template run completes.
@@ -33,6 +34,8 @@ from fapa.run import RunConfig, run
 from fapa.scene import available_scenes, load_scene
 from fapa.world import World, build_world
 from fapa.worlds import KINDS, GeneratedWorld, generate, write_scene
+
+ROBOTS = ("template", "talos")
 
 BIG_WORLD = {"count": 17, "rows": 8}
 """random-heights parameters of the 10 m × 4 m world (17 × 8 cells of 0.5 m and two landings)."""
@@ -85,13 +88,13 @@ def _plan(world: World, robot: RobotParams, start: Pose, goal: Pose, row: Row) -
     return plan
 
 
-def _template_runs(kind: str, seeds: list[int], folder: Path) -> tuple[int, int, list[str]]:
-    """(completed, runs, reasons of the others) of template F-FAPA runs, no push."""
+def _runs(kind: str, seeds: list[int], plant: str, folder: Path) -> tuple[int, int, list[str]]:
+    """(completed, runs, reasons of the others) of F-FAPA runs with no push."""
     done, notes = 0, []
     for seed in seeds:
         path = write_scene(generate(kind, seed), folder / f"{kind}-{seed}.toml")
         try:
-            s = run(RunConfig(scene=str(path), plant="template", adapt="f-fapa")).summary
+            s = run(RunConfig(scene=str(path), plant=plant, adapt="f-fapa")).summary
         except FapaError as exc:
             notes.append(f"seed {seed}: {exc}")
             continue
@@ -102,71 +105,80 @@ def _template_runs(kind: str, seeds: list[int], folder: Path) -> tuple[int, int,
     return done, len(seeds), notes
 
 
+def _planning(name: str, seeds: int, planned: dict[str, list[int]]) -> list[str]:
+    """The planning table of one robot's gait parameters; the planned seeds go to ``planned``."""
+    robot = load_robot(name)
+    lines = [
+        f"## Gait parameters: {name}",
+        "",
+        "| worlds | planned | valid | median [ms] | max [ms] | footsteps (median) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind in KINDS:
+        row = Row()
+        for seed in range(seeds):
+            g = generate(kind, seed)
+            if _plan(_world(g, robot), robot, Pose(*g.start), Pose(*g.goal), row):
+                planned.setdefault(kind, []).append(seed)
+        lines.append(f"| {kind} | {row.cells()} |")
+        print(f"{name} {kind}: {row.cells()} {row.failures or ''}")
+    row = Row()
+    for seed in range(10):
+        g = generate("random-heights", seed, BIG_WORLD)
+        _plan(_world(g, robot), robot, Pose(*g.start), Pose(*g.goal), row)
+    lines.append(f"| 10 m × 4 m random-heights (10 seeds) | {row.cells()} |")
+    print(f"{name} 10x4: {row.cells()}")
+    for scene_name, _ in available_scenes():
+        scene = load_scene(scene_name)
+        world, _ = scene.build(robot)
+        x, y = scene.plan["waypoints"][-1]
+        row = Row()
+        _plan(world, robot, Pose(0.0, 0.0, 0.0), Pose(x, y), row)
+        lines.append(f"| scene {scene_name} | {row.cells()} |")
+    return [*lines, ""]
+
+
+def _running(plant: str, count: int, planned: dict[str, list[int]], folder: Path) -> list[str]:
+    """The table of F-FAPA runs on the first ``count`` planned worlds of each kind."""
+    lines = [f"## {plant} plant, F-FAPA, no push", "", "| worlds | completed |", "|---|---|"]
+    notes: list[str] = []
+    for kind in KINDS:
+        done, n, why = _runs(kind, planned.get(kind, [])[:count], plant, folder)
+        lines.append(f"| {kind} | {done}/{n} |")
+        notes += [f"- {kind} {w}" for w in why]
+        print(f"{plant} runs {kind}: {done}/{n}")
+    if notes:
+        lines += ["", "Runs that did not complete:", "", *notes]
+    return [*lines, ""]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100, help="worlds per kind (seeds 0..N-1)")
     ap.add_argument("--runs", type=int, default=10, help="template runs per kind")
-    ap.add_argument("--robots", default="template,talos", help="gait parameters to plan for")
+    ap.add_argument("--talos-runs", type=int, default=0, help="full-body Talos runs per kind")
+    ap.add_argument("--robots", default=",".join(ROBOTS), help="gait parameters to plan for")
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("results.md"))
     args = ap.parse_args()
     lines = [
         "# Footstep planner benchmark",
         "",
-        f"`python experiments/planner/bench_planner.py --seeds {args.seeds} --runs {args.runs}`",
+        f"`python experiments/planner/bench_planner.py --seeds {args.seeds} --runs {args.runs} "
+        f"--talos-runs {args.talos_runs}`",
         "",
         "Planning time: planner build (patch graph, lattice) + search, wall clock;",
         "the world's patches (fapa.world.build_world) are built before and not counted.",
         "",
     ]
-    planned_seeds: dict[str, list[int]] = {k: [] for k in KINDS}
+    planned: dict[str, dict[str, list[int]]] = {}
     for name in args.robots.split(","):
-        robot = load_robot(name)
-        lines += [
-            f"## Gait parameters: {name}",
-            "",
-            "| worlds | planned | valid | median [ms] | max [ms] | footsteps (median) |",
-            "|---|---|---|---|---|---|",
-        ]
-        for kind in KINDS:
-            row = Row()
-            for seed in range(args.seeds):
-                g = generate(kind, seed)
-                if _plan(_world(g, robot), robot, Pose(*g.start), Pose(*g.goal), row):
-                    if name == "template":
-                        planned_seeds[kind].append(seed)
-            lines.append(f"| {kind} | {row.cells()} |")
-            print(f"{name} {kind}: {row.cells()} {row.failures or ''}")
-        row = Row()
-        for seed in range(10):
-            g = generate("random-heights", seed, BIG_WORLD)
-            _plan(_world(g, robot), robot, Pose(*g.start), Pose(*g.goal), row)
-        lines.append(f"| 10 m × 4 m random-heights (10 seeds) | {row.cells()} |")
-        print(f"{name} 10x4: {row.cells()}")
-        for scene_name, _ in available_scenes():
-            scene = load_scene(scene_name)
-            world, _ = scene.build(robot)
-            x, y = scene.plan["waypoints"][-1]
-            row = Row()
-            _plan(world, robot, Pose(0.0, 0.0, 0.0), Pose(x, y), row)
-            lines.append(f"| scene {scene_name} | {row.cells()} |")
-        lines.append("")
-    lines += [
-        "## Template plant, F-FAPA, no push",
-        "",
-        "| worlds | completed |",
-        "|---|---|",
-    ]
-    notes: list[str] = []
+        lines += _planning(name, args.seeds, planned.setdefault(name, {}))
     with tempfile.TemporaryDirectory() as tmp:
-        for kind in KINDS:
-            done, n, why = _template_runs(kind, planned_seeds[kind][: args.runs], Path(tmp))
-            lines.append(f"| {kind} | {done}/{n} |")
-            notes += [f"- {kind} {w}" for w in why]
-            print(f"template run {kind}: {done}/{n}")
-    if notes:
-        lines += ["", "Runs that did not complete:", "", *notes]
+        for plant, count in (("template", args.runs), ("talos", args.talos_runs)):
+            if count > 0:
+                lines += _running(plant, count, planned.get(plant, {}), Path(tmp))
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
-    lines += ["", f"Load average at the end (1, 5, 15 min): {load} on {os.cpu_count()} cores."]
+    lines += [f"Load average at the end (1, 5, 15 min): {load} on {os.cpu_count()} cores."]
     args.out.write_text("\n".join(lines) + "\n")
     print(f"results: {args.out}")
 
