@@ -6,8 +6,9 @@ the stance footstep, and in a reduced patch shrunk by the margin whose height
 differs by at most the height bounds; both sets are convex, so their
 intersection Q is a convex polygon (exact, no sampling). The successors are a
 small lattice of nominal steps (forward advances and widths spanning the
-kinematic region, and yaw changes spanning the yaw bounds, plus the step that
-lands on the goal) each *snapped* to its nearest point of Q: every successor
+kinematic region, plus the step that lands on the goal; yaw changes of none,
+half the yaw bounds either way and the change toward the target's direction,
+or its yaw when near) each *snapped* to its nearest point of Q: every successor
 satisfies (12) and lies on its patch by construction, and a footstep that must
 sit on the very edge of a tread (Talos' stairs leave 3 mm) is found without a
 fine lattice. Timings are the nominal ones, which must lie within (13). The
@@ -65,10 +66,6 @@ class _Node:
     patch: int
     g: float
     parent: _Node | None
-
-    @staticmethod
-    def of(f: Footstep, patch: int) -> _Node:
-        return _Node(f.x, f.y, f.z, f.theta, f.side, patch, 0.0, None)
 
     def footstep(self, t_ds: float, t_ss: float) -> Footstep:
         return Footstep(self.x, self.y, self.z, self.theta, t_ds, t_ss, self.side)
