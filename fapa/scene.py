@@ -167,11 +167,11 @@ class Scene:
                 final_stand=_num(p, "final_stand", where, 1.0),
                 t_init=_num(p, "t_init", where, 1.0),
             )
-            return snap_walk(walk, world, robot, max_move=step_length)
         except (TypeError, ValueError) as exc:
             raise SceneError(f"{where}.waypoints: {exc}") from exc
         except FapaError as exc:
             raise SceneError(f"{where}: {exc}") from exc
+        return snap_walk(walk, world, robot, max_move=step_length)
 
 
 def _num(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:

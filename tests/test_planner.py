@@ -252,7 +252,8 @@ def test_walk_refuses_a_footstep_it_cannot_move(template: RobotParams) -> None:
         "t_ss": 0.6,
     }
     scene = Scene("gap", "", Path("gap.toml"), blocks, plan)
-    with pytest.raises(SceneError) as info:
+    with pytest.raises(
+        PlanError, match=r"footstep 5 .* not on any patch \(misses the nearest by 0\.2"
+    ) as info:
         scene.build(template)
-    msg = str(info.value)
-    assert "footstep" in msg and "misses its patch by" in msg and 'generator = "planner"' in msg
+    assert 'generator = "planner"' in str(info.value)

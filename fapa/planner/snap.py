@@ -50,8 +50,9 @@ def snap_walk(
         f = steps[j]
         if world.patch_at((f.x, f.y), z=f.z) is None:
             raise PlanError(
-                f"walk generator: initial footstep {j} at ({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) "
-                f"misses the patches by {_miss(world, f):.3f} m; move the first waypoint or {_HINT}"
+                f"walk generator: initial footstep {j} at ({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) is not "
+                f"on any patch (misses the nearest by {_miss(world, f):.3f} m); move the first "
+                f"waypoint or {_HINT}"
             )
     for j in range(1, len(steps)):
         prev, f = steps[j - 1], steps[j]
@@ -64,7 +65,7 @@ def snap_walk(
                 why = f"is outside the kinematic region of footstep {j - 1} by "
                 why += f"{-kinematic_margin(prev, f, robot):.3f} m"
             else:
-                why = f"misses its patch by {_miss(world, f):.3f} m"
+                why = f"is not on any patch (misses the nearest by {_miss(world, f):.3f} m)"
             raise PlanError(
                 f"walk generator: footstep {j} at ({f.x:.3f}, {f.y:.3f}, {f.z:.3f}) {why} and no "
                 f"patch point within the kinematic bounds of footstep {j - 1} lies within "
