@@ -257,3 +257,25 @@ def test_walk_refuses_a_footstep_it_cannot_move(template: RobotParams) -> None:
     ) as info:
         scene.build(template)
     assert 'generator = "planner"' in str(info.value)
+
+
+def test_clipping_through_a_vertex_leaves_no_zero_length_edge() -> None:
+    from fapa.planner.regions import clip, halfplanes, nearest_points
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        th = rng.uniform(0.0, 2.0 * math.pi)
+        c, s = math.cos(th), math.sin(th)
+        square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) @ np.array(
+            [[c, -s], [s, c]]
+        ).T + rng.uniform(-1.0, 1.0, 2)
+        # A line through a corner: rounding can put that corner on both sides of it.
+        phi = rng.uniform(0.0, 2.0 * math.pi)
+        a = np.array([[math.cos(phi), math.sin(phi)]])
+        poly = clip(square, a, a @ square[1])
+        if not len(poly):
+            continue
+        assert np.min(np.linalg.norm(poly - np.roll(poly, 1, axis=0), axis=1)) > 1e-12
+        assert np.all(np.isfinite(halfplanes(poly)[0]))
+        q, d = nearest_points(poly, np.array([[5.0, 5.0]]))
+        assert np.all(np.isfinite(q)) and np.all(np.isfinite(d))

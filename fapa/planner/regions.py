@@ -49,6 +49,11 @@ def clip(vertices: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray:
     if len(pts) < 3:
         return np.zeros((0, 2))
     poly = np.array(pts)
+    # A vertex on a clipping line comes out twice: drop zero-length edges.
+    keep = np.linalg.norm(poly - np.roll(poly, 1, axis=0), axis=1) > _EPS
+    poly = poly[keep]
+    if len(poly) < 3:
+        return np.zeros((0, 2))
     x, y = poly[:, 0], poly[:, 1]
     if 0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) < _EPS:
         return np.zeros((0, 2))
