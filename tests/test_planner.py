@@ -86,8 +86,9 @@ def test_footsteps_keep_the_margin_inside_their_patch_and_the_bounds(robot_name:
             assert patch.margin((f.x, f.y)) >= params.margin - 1e-9, (kind, seed, j)
             prev = plan.steps[j - 1]
             assert kinematic_margin(prev, f, robot) >= 0.0
-            assert robot.bounds.dz_min <= f.z - prev.z <= robot.bounds.dz_max
-            assert robot.bounds.dtheta_min <= f.theta - prev.theta <= robot.bounds.dtheta_max
+            b = robot.bounds
+            assert b.dz_min - 1e-9 <= f.z - prev.z <= b.dz_max + 1e-9
+            assert b.dtheta_min - 1e-9 <= f.theta - prev.theta <= b.dtheta_max + 1e-9
 
 
 def test_plan_is_deterministic(template: RobotParams) -> None:
