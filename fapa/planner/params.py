@@ -71,7 +71,7 @@ class PlannerParams:
     t_init: float = 1.0
     final_stand: float = 1.0
     margin: float = 0.001
-    comfort: float = 0.05
+    comfort: float = 0.04
     goal_tolerance: float = 0.1
     yaw_tolerance: float = 0.1
     via_tolerance: float = 0.2
@@ -85,4 +85,4 @@ class PlannerParams:
     w_height: float = 4.0
     w_nominal: float = 1.5
     w_yaw: float = 1.0
-    w_edge: float = 1.0
+    w_edge: float = 0.3
