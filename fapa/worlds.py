@@ -162,6 +162,12 @@ def _draws(rng: np.random.Generator, nominal: float, jitter: float, n: int) -> l
     return [float(v) for v in nominal * (1.0 + jitter * rng.uniform(-1.0, 1.0, n))]
 
 
+def _stair_draws(p: dict[str, float], rng: np.random.Generator) -> tuple[list[float], list[float]]:
+    """The rises of ``count`` stairs and the depths between them, drawn around the nominal."""
+    n = int(p["count"])
+    return _draws(rng, p["rise"], p["jitter"], n), _draws(rng, p["depth"], p["jitter"], n - 1)
+
+
 class StairsUp(_Kind):
     name = "stairs-up"
     description = "a straight staircase up, landings at both ends"
@@ -169,9 +175,7 @@ class StairsUp(_Kind):
     docs: ClassVar[dict[str, str]] = _STAIR_DOCS
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
-        n = int(p["count"])
-        rises = _draws(rng, p["rise"], p["jitter"], n)
-        depths = _draws(rng, p["depth"], p["jitter"], n - 1)
+        rises, depths = _stair_draws(p, rng)
         return _profile(p, [0.0, *np.cumsum(rises).tolist()], depths)
 
 
@@ -182,9 +186,7 @@ class StairsDown(_Kind):
     docs: ClassVar[dict[str, str]] = _STAIR_DOCS
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
-        n = int(p["count"])
-        rises = _draws(rng, p["rise"], p["jitter"], n)
-        depths = _draws(rng, p["depth"], p["jitter"], n - 1)
+        rises, depths = _stair_draws(p, rng)
         total = float(np.sum(rises))
         return _profile(p, [total, *(total - np.cumsum(rises)).tolist()], depths)
 
