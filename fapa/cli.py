@@ -87,6 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     r.add_argument(
+        "--no-replan",
+        action="store_true",
+        help="on a scene planned to a goal, do not replan when FAPA fails or the plan strays",
+    )
+    r.add_argument(
         "--stop-on-infeasible",
         action="store_true",
         help="end a full-body run at the first infeasible IS-MPC QP (as the template does)",
@@ -182,6 +187,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         sensing=args.sensing,  # checked by run.check_config
         seed=args.seed,
         stop_on_infeasible=True if args.stop_on_infeasible else None,
+        replan=not args.no_replan,
     )
     result = run(config)
     print(_summary_line(result.summary))

@@ -30,6 +30,7 @@ from fapa.adaptation import AdaptationLoop
 from fapa.errors import FapaError, InputError
 from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolver
 from fapa.plan import Plan
+from fapa.planner.replan import Replanner
 from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import load_scene
 from fapa.sim.plant import Command, Plant, make_plant
@@ -69,6 +70,8 @@ class RunConfig:
         stop_on_infeasible: end the run at the first infeasible IS-MPC QP (the
             paper's criterion); default: on the template plant only. Otherwise
             the least-violation solution is applied and physics decides.
+        replan: on a scene planned to a goal (``generator = "planner"``), replan
+            on-line when FAPA fails or the plan strays from the candidate.
     """
 
     scene: str = "empty"
@@ -84,6 +87,7 @@ class RunConfig:
     sensing: Sensing = "noisy"
     seed: int = 0
     stop_on_infeasible: bool | None = None
+    replan: bool = True
 
     @property
     def stops_on_infeasible(self) -> bool:
@@ -217,6 +221,8 @@ def _run(
         if meshes:
             recorder.log_robot_meshes(meshes)
     walk = _Walk(config, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
+    if config.replan and adaptation is not None:
+        walk.replanner = scene.replanner(world, robot)
     end_time = config.duration if config.duration is not None else plan.duration
     n_ticks = math.floor(end_time / params.dt + 1e-9)
     wall0 = time.perf_counter()
@@ -288,6 +294,7 @@ class _Walk:
         self.overrides: list[tuple[float, int, Plan]] = []
         self.adapted: range | None = None
         self.push_dv = [np.zeros(3) for _ in config.pushes]
+        self.replanner: Replanner | None = None
 
     def tick(self, k: int, t: float) -> bool:
         """One control tick at time ``t`` [s]; False when the run ends here."""
@@ -351,6 +358,14 @@ class _Walk:
         self.split["fapa"] += time.perf_counter() - tf
         if self.recorder is not None:
             self.recorder.log_fapa(t, res.solve_time * 1e3, res.found, new_plan is not self.plan)
+        rp = self.replanner
+        stale = rp is not None and new_plan is not self.plan
+        if rp is not None and (
+            not res.found or (stale and rp.stale(new_plan, self.candidate, res.l))
+        ):
+            replanned = self._replan(t, new_plan)
+            if replanned is not None:
+                return self.mpc.build(state, replanned, t)
         if new_plan is self.plan:
             return problem
         self.plan = new_plan
@@ -360,6 +375,24 @@ class _Walk:
         if self.recorder is not None:
             self.recorder.log_plan(t, new_plan, new_plan.executed(t), self.adapted)
         return self.mpc.build(state, new_plan, t)
+
+    def _replan(self, t: float, plan: Plan) -> Plan | None:
+        """A new candidate from the footstep being stepped to (None: none, or no replanner)."""
+        if self.replanner is None:
+            return None
+        tp = time.perf_counter()
+        out = self.replanner.replan(plan, t)
+        self.split["planner"] = self.split.get("planner", 0.0) + time.perf_counter() - tp
+        if out is None:
+            return None
+        self.plan = self.candidate = out[0]
+        if self.keep_ticks:
+            self.overrides.append((t, out[1], out[0]))
+        self.adapted = None
+        if self.recorder is not None:
+            self.recorder.log_replan(t, out[0], out[1])
+            self.recorder.log_plan(t, out[0], out[0].executed(t))
+        return out[0]
 
     def _record(
         self, k: int, t: float, problem: MpcProblem, result: MpcResult, support: str
@@ -431,6 +464,7 @@ def _summary(
             "solve_ms": {k: round(v, 4) for k, v in _stats(walk.solve_ms).items()},
         },
         "fapa": walk.adaptation.summary() if walk.adaptation is not None else None,
+        "planner": walk.replanner.summary() if walk.replanner is not None else None,
         "estimation": walk.plant.estimation(),
         "real_time_factor": round(t / wall, 2) if wall > 0 else None,
         "wall_time_s": round(wall, 3),

@@ -35,7 +35,8 @@ from typing import Any
 from fapa.errors import FapaError, SceneError
 from fapa.plan import Footstep, Plan, validate_plan, walk_plan
 from fapa.planner import snap_walk
-from fapa.planner.table import plan_from_table
+from fapa.planner.replan import Replanner
+from fapa.planner.table import plan_from_table, replanner_from_table
 from fapa.resources import scenes_dir
 from fapa.robot import RobotParams
 from fapa.world import Block, World, build_world
@@ -94,6 +95,12 @@ class Scene:
         plan = self._plan(world, robot)
         validate_plan(plan, world, robot)
         return world, plan
+
+    def replanner(self, world: World, robot: RobotParams) -> Replanner | None:
+        """The on-line replanner toward the scene's goal (planner scenes only, else None)."""
+        if self.plan.get("generator") != "planner":
+            return None
+        return replanner_from_table(self.plan, f"{self.path.name} [plan]", world, robot)
 
     def _plan(self, world: World, robot: RobotParams) -> Plan:
         where = f"{self.path.name} [plan]"

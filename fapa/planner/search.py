@@ -182,10 +182,56 @@ class FootstepPlanner:
         """
         p = self.params
         feet = self._start_feet(start)
+        path = self._path(feet, (start.x, start.y), via, goal, time.perf_counter() + p.time_limit)
+        steps = (
+            feet[0].footstep(0.0, 0.0),
+            feet[1].footstep(p.t_ds, p.t_ss),
+            *(f.footstep(p.t_ds, p.t_ss) for f in path[:-1]),
+            path[-1].footstep(p.t_ds, p.final_stand),
+        )
+        plan = Plan(steps, p.t_init)
+        validate_plan(plan, self.world, self.robot)
+        return plan
+
+    def continue_from(
+        self,
+        feet: tuple[Footstep, Footstep],
+        goal: Pose,
+        time_limit: float,
+        via: Sequence[Pose] = (),
+    ) -> tuple[Footstep, ...]:
+        """The footsteps after ``feet`` (the last two placed, the stance one last) to ``goal``.
+
+        The new footsteps carry the planner's timings, the last one the final stand.
+
+        Raises:
+            NoPlanError: no plan exists or none was found within ``time_limit`` [s].
+        """
+        nodes = []
+        for f in feet:
+            patch = self.world.patch_at(f.position[:2])
+            if patch is None:
+                raise NoPlanError(f"planner: the {f.side} foot is off every patch; cannot replan")
+            nodes.append(_Node(f.x, f.y, f.z, f.theta, f.side, patch.index, 0.0, None))
+        start = (feet[1].x, feet[1].y)
+        path = self._path((nodes[0], nodes[1]), start, via, goal, time.perf_counter() + time_limit)
+        p = self.params
+        return (
+            *(n.footstep(p.t_ds, p.t_ss) for n in path[:-1]),
+            path[-1].footstep(p.t_ds, p.final_stand),
+        )
+
+    def _path(
+        self,
+        feet: tuple[_Node, _Node],
+        origin: tuple[float, float],
+        via: Sequence[Pose],
+        goal: Pose,
+        deadline: float,
+    ) -> list[_Node]:
+        """The searched footsteps after ``feet`` through ``via`` to ``goal``."""
         self._check_route(feet[1].patch, [*via, goal])
         node = feet[1]
-        deadline = time.perf_counter() + p.time_limit
-        origin = (start.x, start.y)
         for k, pose in enumerate([*via, goal]):
             target = _Target.towards(pose, origin)
             node = self._search(node, target, final=k == len(via), deadline=deadline)
@@ -196,15 +242,9 @@ class FootstepPlanner:
             path.append(n)
             n = n.parent
         path.reverse()
-        steps = (
-            feet[0].footstep(0.0, 0.0),
-            feet[1].footstep(p.t_ds, p.t_ss),
-            *(f.footstep(p.t_ds, p.t_ss) for f in path[:-1]),
-            path[-1].footstep(p.t_ds, p.final_stand),
-        )
-        plan = Plan(steps, p.t_init)
-        validate_plan(plan, self.world, self.robot)
-        return plan
+        if not path:
+            raise NoPlanError("planner: the feet already stand at the goal; nothing to replan")
+        return path
 
     def _start_feet(self, start: Pose) -> tuple[_Node, _Node]:
         p = self.params

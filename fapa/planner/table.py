@@ -19,6 +19,7 @@ from typing import Any, get_args
 from fapa.errors import SceneError
 from fapa.plan import Plan, Side
 from fapa.planner.params import PlannerParams, Pose
+from fapa.planner.replan import Replanner
 from fapa.planner.search import FootstepPlanner
 from fapa.robot import RobotParams
 from fapa.world import World
@@ -39,6 +40,21 @@ def plan_from_table(table: dict[str, Any], where: str, world: World, robot: Robo
     Raises:
         SceneError: an unknown or malformed field (names it and the valid choices).
     """
+    planner, start, goal, via = _parse(table, where, world, robot)
+    return planner.plan(start, goal, via)
+
+
+def replanner_from_table(
+    table: dict[str, Any], where: str, world: World, robot: RobotParams
+) -> Replanner:
+    """The on-line replanner toward the table's goal (see :mod:`fapa.planner.replan`)."""
+    planner, _, goal, via = _parse(table, where, world, robot)
+    return Replanner(planner, goal, via)
+
+
+def _parse(
+    table: dict[str, Any], where: str, world: World, robot: RobotParams
+) -> tuple[FootstepPlanner, Pose, Pose, list[Pose]]:
     unknown = set(table) - planner_fields()
     if unknown:
         raise SceneError(
@@ -56,7 +72,7 @@ def plan_from_table(table: dict[str, Any], where: str, world: World, robot: Robo
     params = PlannerParams()
     for name in set(table) & set(_PARAM_FIELDS):
         params = replace(params, **{name: _value(name, table[name], f"{where}.{name}")})
-    return FootstepPlanner(world, robot, params).plan(start, goal, via)
+    return FootstepPlanner(world, robot, params), start, goal, via
 
 
 def _pose(value: Any, where: str) -> Pose:

@@ -1,4 +1,4 @@
-"""The footstep plans of a recording: candidate (green, static), executed (grey), adapted (red).
+"""The footstep plans of a recording: candidate (green), replanned (blue), executed, adapted (red).
 
 Footsteps are thin sole-sized boxes rotated by their yaw, lifted by kind so
 that they stack; ``plan/moving_box`` (the IS-MPC moving box) is sent with the
@@ -21,6 +21,7 @@ from fapa.viz.style import (
     EXECUTED,
     FOOTSTEP_HALF_THICKNESS,
     PLAN_LIFT,
+    REPLANNED,
     Rgba,
 )
 from fapa.viz.timing import TimingLog
@@ -71,6 +72,12 @@ class PlanLog:
         self._sink.static("plan/candidate", self.footsteps(plan.steps, "candidate", CANDIDATE))
         self._timing.log_nominal(plan)
         self._timing.log(0.0, plan, plan)
+
+    def log_replanned(self, t: float, plan: Plan, first: int) -> None:
+        """A new candidate from footstep ``first`` on, replanned at time t [s] (blue)."""
+        self._sink.at(t)
+        steps = plan.steps[first:]
+        self._sink.log("plan/replanned", self.footsteps(steps, "replanned", REPLANNED, first))
 
     def log(self, t: float, plan: Plan, executed: int, adapted: range | None = None) -> None:
         """The plan at time t [s]: footsteps ``[0, executed)`` grey, ``adapted`` red, the timing."""

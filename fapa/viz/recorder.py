@@ -148,6 +148,10 @@ class RunRecorder:
 
     # ------------------------------------------------------------------ over time
 
+    def log_replan(self, t: float, plan: Plan, first: int) -> None:
+        """The candidate replanned at time t [s] from footstep ``first`` on, in blue."""
+        self._plans.log_replanned(t, plan, first)
+
     def log_plan(self, t: float, plan: Plan, executed: int, adapted: range | None = None) -> None:
         """The plan at time t [s]: executed footsteps grey, the adapted subplan red, the timing.
 

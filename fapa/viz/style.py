@@ -7,6 +7,7 @@ Rgba = tuple[int, int, int, int]
 CANDIDATE: Rgba = (60, 180, 75, 170)
 EXECUTED: Rgba = (150, 150, 150, 235)
 ADAPTED: Rgba = (230, 40, 40, 255)
+REPLANNED: Rgba = (40, 120, 240, 200)
 DOUBLE_SUPPORT: Rgba = (60, 180, 75, 255)
 SINGLE_SUPPORT: Rgba = (50, 110, 230, 255)
 STANDING: Rgba = (120, 120, 120, 255)
@@ -35,7 +36,7 @@ TRACKING_PALETTE: tuple[Rgba, ...] = (
 
 FOOTSTEP_HALF_THICKNESS = 0.002
 """Half thickness of a drawn footstep [m]."""
-PLAN_LIFT = {"candidate": 0.003, "executed": 0.006, "adapted": 0.009}
+PLAN_LIFT = {"candidate": 0.003, "replanned": 0.0045, "executed": 0.006, "adapted": 0.009}
 """Height of each kind of footstep above its sole height, so that they stack [m]."""
 SOLE_HALF_THICKNESS = 0.005
 """Half thickness of a drawn sole reference [m]."""
