@@ -10,6 +10,7 @@ import argparse
 import logging
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from fapa.errors import FapaError, InputError
@@ -63,6 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--fapa-solver", default="default", help="FAPA solver (default, ipopt, bonmin, ...)"
+    )
+    r.add_argument(
+        "--fapa-budget-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="wall-time budget of one FAPA run in ms, inf for none "
+        "(default: fapa.adaptation.DEFAULT_BUDGET_MS, fitted to the 10 Hz period)",
     )
     r.add_argument(
         "--mpc-solver", default="structured", help="IS-MPC QP backend: structured | proxsuite"
@@ -169,6 +178,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         stop_on_infeasible=True if args.stop_on_infeasible else None,
     )
+    if args.fapa_budget_ms is not None:
+        config = replace(config, fapa_budget_ms=args.fapa_budget_ms)
     result = run(config)
     print(_summary_line(result.summary))
     if result.summary.get("rrd"):

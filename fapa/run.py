@@ -23,7 +23,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fapa import atomic
-from fapa.adaptation import AdaptationLoop
+from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
 from fapa.errors import FapaError, InputError
 from fapa.estimator import ComEstimator
 from fapa.mpc import IsMpc, LipState, MpcParams
@@ -57,6 +57,8 @@ class RunConfig:
             robot for the template plant).
         adapt: ``"none"``, ``"f-fapa"`` or ``"v-fapa"``.
         fapa_solver: FAPA solver name (``"default"`` picks the fastest exact one).
+        fapa_budget_ms: wall-time budget of one FAPA run [ms] (``inf``: none);
+            see :class:`fapa.adaptation.AdaptationLoop`.
         pushes: pushes to apply.
         duration: stop after this sim time [s]; default: the plan's end.
         rrd: write a rerun recording here.
@@ -74,6 +76,7 @@ class RunConfig:
     robot: str | None = None
     adapt: str = "none"
     fapa_solver: str = "default"
+    fapa_budget_ms: float = DEFAULT_BUDGET_MS
     pushes: tuple[Push, ...] = ()
     duration: float | None = None
     rrd: Path | None = None
@@ -195,7 +198,9 @@ def _run(
     params = MpcParams.for_robot(robot)
     mpc = IsMpc(params, backend=config.mpc_backend)
     adaptation = (
-        AdaptationLoop.create(robot, world, params, config.adapt, config.fapa_solver, plan)
+        AdaptationLoop.create(
+            robot, world, params, config.adapt, config.fapa_solver, plan, config.fapa_budget_ms
+        )
         if config.adapt != "none"
         else None
     )

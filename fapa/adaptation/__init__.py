@@ -8,7 +8,8 @@ candidate (original) plan. The caller overrides the plan with the result:
 ``plan = plan.override(res.l, res.subplan)`` when ``res.found and res.adapted``.
 
 ``make_fapa(robot, world, mpc_params, mode, solver)`` gives the strategy
-(:class:`Fapa`): :class:`FFapa`, :class:`VFapaSearch` or
+(:class:`Fapa`): :class:`FFapa`, :class:`VFapaBranch` (the default V-FAPA:
+branch and bound within a deadline), :class:`VFapaSearch` (enumeration) or
 :class:`VFapaBonmin`. Where things live: the problem data in
 :mod:`~fapa.adaptation.problem` and :mod:`~fapa.adaptation.build` (bounds
 (13), (18)–(20)), the NLP's terms (cost, (12), (14), (16)–(17), (21)) in
@@ -20,9 +21,10 @@ every solution (eq. (9) on the overridden plan) in
 """
 
 from fapa.adaptation.bonmin import VFapaBonmin
+from fapa.adaptation.branch import VFapaBranch
 from fapa.adaptation.factory import make_fapa
 from fapa.adaptation.ffapa import FFapa
-from fapa.adaptation.loop import AdaptationLoop
+from fapa.adaptation.loop import DEFAULT_BUDGET_MS, AdaptationLoop
 from fapa.adaptation.names import MODES, SOLVERS, FFapaSolver, Mode, VFapaSolver
 from fapa.adaptation.problem import FIELDS, AdaptResult, FapaParams, FapaProblem
 from fapa.adaptation.strategy import Fapa
@@ -30,6 +32,7 @@ from fapa.adaptation.transition import transition_weight
 from fapa.adaptation.vfapa import VFapa, VFapaSearch
 
 __all__ = [
+    "DEFAULT_BUDGET_MS",
     "FIELDS",
     "MODES",
     "SOLVERS",
@@ -43,6 +46,7 @@ __all__ = [
     "Mode",
     "VFapa",
     "VFapaBonmin",
+    "VFapaBranch",
     "VFapaSearch",
     "VFapaSolver",
     "make_fapa",

@@ -9,16 +9,18 @@ a larger ρ and tightens (21).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
 
 from fapa.adaptation import solve as nlp_solve
-from fapa.adaptation.names import NlpSolver
+from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.nlp import Nlp, feasibility_bounds
 from fapa.adaptation.problem import AdaptResult, FapaProblem, Z
 from fapa.adaptation.solvers import quiet_stdout
+from fapa.adaptation.strategy import BUDGET_SPENT
 from fapa.adaptation.vfapa import VFapa
 
 
@@ -38,8 +40,8 @@ class VFapaBonmin(VFapa):
     free_heights: ClassVar[bool] = True
 
     @property
-    def nlp_solvers(self) -> tuple[tuple[bool, NlpSolver], ...]:
-        return ((True, "bonmin"), *super().nlp_solvers)
+    def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
+        return (("minlp", "bonmin"), *super().nlp_solvers)
 
     def _binaries(self, problem: FapaProblem, options: list[list[int]], n_opt: int) -> _Binaries:
         """Options of each footstep; the guess: the patch the current footstep is on."""
@@ -100,9 +102,11 @@ class VFapaBonmin(VFapa):
         status = f"bonmin: {stats.get('return_status', '')}"
         return np.asarray(sol["x"]).ravel(), status, bool(stats["success"])
 
-    def _adapt(self, problem: FapaProblem, t0: float) -> AdaptResult:
+    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        if time.perf_counter() >= deadline:
+            return AdaptResult.failure(problem, f"bonmin: {BUDGET_SPENT}", 0, t0)
         n = problem.n
-        nlp = self.nlps.nlp(n, problem.tail, True)
+        nlp = self.nlps.nlp(n, problem.tail, "minlp")
         options = self.options(problem)
         x0 = np.clip(problem.current.T.ravel(), problem.lbx, problem.ubx)
         try:
@@ -128,7 +132,7 @@ class VFapaBonmin(VFapa):
         if violation > 0.0 or (why and margins is not None):
             # Barely infeasible, or the smooth form of (21) was optimistic:
             # finish with the F-FAPA solve of that assignment.
-            res = self.solve(replace(assigned, x0=full))
+            res = self.solve(replace(assigned, x0=full), deadline)
             return replace(res, status=f"{status}; {res.status}", solves=res.solves + 1)
         if why:
             return AdaptResult.failure(assigned, f"{status}; rejected: {why}", 1, t0)

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from functools import partial
 
 from fapa.adaptation.bonmin import VFapaBonmin
+from fapa.adaptation.branch import VFapaBranch
 from fapa.adaptation.ffapa import FFapa
 from fapa.adaptation.names import check_names
 from fapa.adaptation.problem import FapaParams
@@ -25,8 +26,9 @@ _STRATEGIES: dict[tuple[str, str], Callable[..., Fapa]] = {
     ("f-fapa", "default"): partial(FFapa, attempts=("sqp", "ipopt")),
     ("f-fapa", "sqp"): partial(FFapa, attempts=("sqp",)),
     ("f-fapa", "ipopt"): partial(FFapa, attempts=("ipopt",)),
-    ("v-fapa", "default"): partial(VFapaSearch, attempts=("sqp", "ipopt")),
-    ("v-fapa", "ipopt"): partial(VFapaSearch, attempts=("ipopt",)),
+    ("v-fapa", "default"): partial(VFapaBranch, attempts=("sqp", "ipopt")),
+    ("v-fapa", "ipopt"): partial(VFapaBranch, attempts=("ipopt",)),
+    ("v-fapa", "exhaustive"): partial(VFapaSearch, attempts=("sqp", "ipopt")),
     ("v-fapa", "bonmin"): partial(VFapaBonmin, attempts=("ipopt",)),
 }
 """Strategy and NLP solvers (of :meth:`Fapa.solve`, in order) per (mode, solver name)."""
@@ -49,8 +51,9 @@ def make_fapa(
         mode: one of :data:`fapa.adaptation.MODES`.
         solver: one of ``SOLVERS[mode]``: F-FAPA ``"sqp"``, ``"ipopt"`` or
             ``"default"`` (the SQP, ipopt when it does not converge); V-FAPA
-            ``"default"`` / ``"ipopt"`` (enumeration, each assignment an F-FAPA
-            solve with that solver) or ``"bonmin"`` (the MINLP).
+            ``"default"`` / ``"ipopt"`` (branch and bound, each assignment an
+            F-FAPA solve with that solver), ``"exhaustive"`` (enumeration of the
+            assignments) or ``"bonmin"`` (the MINLP).
         params: FAPA parameters.
 
     Raises:

@@ -14,5 +14,5 @@ class FFapa(Fapa):
 
     mode: ClassVar[Mode] = "f-fapa"
 
-    def _adapt(self, problem: FapaProblem, t0: float) -> AdaptResult:
-        return self.solve(problem)
+    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        return self.solve(problem, deadline)

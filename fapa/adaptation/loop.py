@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,6 +13,7 @@ import numpy as np
 from fapa.adaptation.factory import make_fapa
 from fapa.adaptation.problem import AdaptResult
 from fapa.adaptation.strategy import Fapa
+from fapa.errors import InputError
 from fapa.mpc import LipState, MpcParams
 from fapa.plan import Plan
 from fapa.robot import RobotParams
@@ -18,13 +21,34 @@ from fapa.world import World
 
 log = logging.getLogger(__name__)
 
+DEFAULT_BUDGET_MS = 20.0
+"""Default wall-time budget of one FAPA run in the loop [ms]: a fifth of the
+10 Hz period, so that FAPA and the ten IS-MPC ticks of the period fit in it
+with room to spare."""
+
+
+def check_budget(budget_ms: float) -> None:
+    """Refuse a budget that is not a positive number of milliseconds (``inf``: none).
+
+    Raises:
+        InputError: names the bad value.
+    """
+    if not budget_ms > 0.0:  # also NaN
+        raise InputError(f"FAPA budget must be a positive number of ms (or inf), got {budget_ms}")
+
 
 def _solve_ms(values: list[float]) -> dict[str, float]:
-    """Mean, std, max and median of solve times [ms], to 1e-4 ms (zeros when none)."""
+    """Mean, std, max, median and 95th percentile of solve times [ms], to 1e-4 ms."""
     if not values:
-        return dict.fromkeys(("mean", "std", "max", "median"), 0.0)
+        return dict.fromkeys(("mean", "std", "max", "median", "p95"), 0.0)
     a = np.asarray(values)
-    stats = {"mean": a.mean(), "std": a.std(), "max": a.max(), "median": np.median(a)}
+    stats = {
+        "mean": a.mean(),
+        "std": a.std(),
+        "max": a.max(),
+        "median": np.median(a),
+        "p95": np.percentile(a, 95),
+    }
     return {k: round(float(v), 4) for k, v in stats.items()}
 
 
@@ -45,12 +69,19 @@ class AdaptationLoop:
     ticks no room for the tracking error of a full-body plant, and keeps FAPA
     running at every tick.
 
+    Each run has a wall-time ``budget``: the robust search gets until
+    ``robust_share`` of it, the ε-margin search the rest; no NLP
+    solve starts after the budget, so a run ends at most one NLP solve late,
+    with a verified plan or a counted failure.
+
     Attributes:
         fapa: the strategy.
         horizon: F, the number of footsteps adapted after the current one.
         period: scheduled period in MPC ticks (10 = 10 Hz).
         margin_trigger: feasibility margin [m] below which FAPA runs at once.
         robust_margin: margin [m] inside (9) asked for first.
+        budget: wall-time budget of one run [s] (``math.inf``: none).
+        robust_share: the share of the budget the robust search may use.
     """
 
     fapa: Fapa
@@ -58,6 +89,8 @@ class AdaptationLoop:
     period: int = 10
     margin_trigger: float = 1e-3
     robust_margin: float = 0.0015
+    budget: float = DEFAULT_BUDGET_MS * 1e-3
+    robust_share: float = 0.5
     solves: int = 0
     failures: int = 0
     adaptations: int = 0
@@ -77,15 +110,20 @@ class AdaptationLoop:
         mode: str,
         solver: str,
         plan: Plan,
+        budget_ms: float = DEFAULT_BUDGET_MS,
     ) -> AdaptationLoop:
         """Build FAPA for a run, with every NLP the plan can need built before it starts.
 
+        Args:
+            budget_ms: wall-time budget of one FAPA run [ms] (``inf``: none).
+
         Raises:
-            InputError: an unknown mode or solver.
+            InputError: an unknown mode or solver, or a budget not > 0.
         """
+        check_budget(budget_ms)
         fapa = make_fapa(robot, world, params, mode=mode, solver=solver)
         fapa.prepare(plan)
-        return cls(fapa=fapa, horizon=fapa.params.horizon)
+        return cls(fapa=fapa, horizon=fapa.params.horizon, budget=budget_ms * 1e-3)
 
     def due(self, tick: int, margin: float) -> bool:
         """Whether FAPA runs at this tick."""
@@ -99,11 +137,13 @@ class AdaptationLoop:
     ) -> tuple[Plan, AdaptResult]:
         """Run FAPA; the plan to use (overridden when adapted) and the result."""
         self._last_tick = self._tick
+        t0 = time.perf_counter()
+        end = t0 + self.budget if math.isfinite(self.budget) else math.inf
         robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
-        res = robust.adapt(state, plan, candidate, t)
+        res = robust.adapt(state, plan, candidate, t, deadline=t0 + self.robust_share * self.budget)
         solve_time, nlp = res.solve_time, res.solves
         if not res.found:
-            res = self.fapa.adapt(state, plan, candidate, t)
+            res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
             solve_time += res.solve_time
             nlp += res.solves
         self.solves += 1
@@ -131,5 +171,6 @@ class AdaptationLoop:
             "failure_reasons": dict(self.failure_reasons),
             "adaptations": self.adaptations,
             "nlp_solves": self.nlp_solves,
+            "budget_ms": self.budget * 1e3,
             "solve_ms": _solve_ms(self.solve_ms),
         }

@@ -13,13 +13,20 @@ FFapaSolver = Literal["default", "sqp", "ipopt"]
 """F-FAPA solvers: CasADi ``sqpmethod`` with DAQP, ipopt (the paper's), or
 ``"default"``: the SQP with ipopt as the fallback when it does not converge."""
 
-VFapaSolver = Literal["default", "ipopt", "bonmin"]
-"""V-FAPA solvers: ``"default"`` and ``"ipopt"`` enumerate the patch assignments
-(each an F-FAPA solve with that F-FAPA solver); ``"bonmin"`` solves the paper's
+VFapaSolver = Literal["default", "ipopt", "exhaustive", "bonmin"]
+"""V-FAPA solvers: ``"default"`` and ``"ipopt"`` search the patch assignments by
+branch and bound (each leaf an F-FAPA solve with that F-FAPA solver, each inner
+node a convex relaxation of the patch choice); ``"exhaustive"`` enumerates
+them all (pruned only by the cost bound); ``"bonmin"`` solves the paper's
 MINLP (big-M (16)–(17))."""
 
 NlpSolver = Literal["sqp", "ipopt", "bonmin"]
 """The CasADi solvers behind them (:mod:`fapa.adaptation.solvers`)."""
+
+Formulation = Literal["fixed", "relaxed", "minlp"]
+"""The NLP's patch constraints: ``"fixed"`` (14), heights known; ``"relaxed"``
+(14) on a relaxation of the patch choice given as parameters, heights free
+within bounds; ``"minlp"`` big-M (16)–(17) with binaries."""
 
 MODES: tuple[Mode, ...] = get_args(Mode)
 SOLVERS: dict[str, tuple[str, ...]] = {

@@ -1,8 +1,10 @@
 """FAPA's NLP: the terms of :mod:`fapa.adaptation.terms` stacked into one CasADi problem.
 
 Built once per subplan size n, number of later footsteps inside the preview
-and formulation (patches fixed: (14); variable: big-M (16)–(17) with binaries),
-everything that changes from one call to the next a parameter or a bound.
+and formulation (:data:`~fapa.adaptation.names.Formulation`: patches fixed
+(14); relaxed, (14) on given rows with free heights; variable, big-M
+(16)–(17) with binaries), everything that changes from one call to the next a
+parameter or a bound.
 The decision vector is [v, e(, B)]: the components of the subplan that can
 change, the elastic slacks, the binaries of the big-M formulation.
 """
@@ -16,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from fapa.adaptation.geometry import Geometry
+from fapa.adaptation.names import Formulation
 from fapa.adaptation.problem import TH, FapaParams, X, Y, Z
 from fapa.adaptation.terms import (
     Footsteps,
@@ -43,7 +46,7 @@ class Nlp:
     Attributes:
         n: subplan size.
         tail: later footsteps inside the preview.
-        minlp: the big-M formulation (binaries after the slacks).
+        form: the formulation (``"minlp"``: binaries after the slacks).
         symbols: the parameter vector.
         lbg, ubg: constraint bounds; those of (21), the last six rows, are set per solve.
         problem: the CasADi ``{"x", "p", "f", "g"}``.
@@ -55,7 +58,7 @@ class Nlp:
 
     n: int
     tail: int
-    minlp: bool
+    form: Formulation
     symbols: ParameterVector
     lbg: np.ndarray
     ubg: np.ndarray
@@ -64,6 +67,11 @@ class Nlp:
     gfun: Any
     free: np.ndarray
     solvers: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def minlp(self) -> bool:
+        """The big-M formulation (binaries after the slacks)."""
+        return self.form == "minlp"
 
     @property
     def n_slacks(self) -> int:
@@ -77,14 +85,14 @@ class Nlp:
         return [False] * (self.free.size + self.n_slacks) + [True] * n_bin
 
 
-def free_entries(n: int, minlp: bool) -> np.ndarray:
+def free_entries(n: int, free_heights: bool) -> np.ndarray:
     """Entries of the full (6n,) vector that are NLP variables.
 
     The pose of footstep l (18) and, with fixed patches, the heights (14) are
     parameters; the other fixed components are variables with equal bounds.
     """
     fixed = {c * n for c in (X, Y, Z, TH)}
-    if not minlp:
+    if not free_heights:
         fixed |= {Z * n + i for i in range(1, n)}
     return np.array([k for k in range(6 * n) if k not in fixed], dtype=int)
 
@@ -117,7 +125,7 @@ def _declare_options(sym: ParameterVector, n: int, n_opt: int, rows: int) -> Opt
 def build_nlp(
     n: int,
     tail: int,
-    minlp: bool,
+    form: Formulation,
     geometry: Geometry,
     bounds: GaitBounds,
     sums: SumWeights,
@@ -128,8 +136,9 @@ def build_nlp(
     Minimizes the deviation cost (+ the patch change cost of the big-M
     formulation) + ρ Σ e subject to (12), (14) or (16)–(17), and (21).
     """
+    minlp, free_heights = form == "minlp", form != "fixed"
     sym = ParameterVector()
-    free = free_entries(n, minlp)
+    free = free_entries(n, free_heights)
     v = ca.SX.sym("v", free.size)
     known = sym.add("known", 6 * n)
     slot = {int(k): j for j, k in enumerate(free)}
@@ -152,7 +161,7 @@ def build_nlp(
     cost = deviation_cost(w, cand, params.weights, n)
     slack = ca.SX.sym("e", 3 + n - 1)
     rows = Rows()
-    rows.extend(kinematic_region_rows(f, kin_n, kin_c, n, nk, slack, bounds, dz=minlp))
+    rows.extend(kinematic_region_rows(f, kin_n, kin_c, n, nk, slack, bounds, dz=free_heights))
     if minlp:
         rows.extend(big_m_rows(f, bins, opt, n, n_opt, n_rows, params.big_m, slack))
         cost += patch_change_cost(bins, opt, params.w_b)
@@ -167,7 +176,7 @@ def build_nlp(
     return Nlp(
         n=n,
         tail=tail,
-        minlp=minlp,
+        form=form,
         symbols=sym,
         lbg=np.array(rows.lbg),
         ubg=np.array(rows.ubg),

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fapa.adaptation.names import NlpSolver
+from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.nlp import feasibility_bounds
 from fapa.adaptation.problem import DS, SS, TH, FapaProblem, X, Y, Z
 from fapa.adaptation.solvers import NlpLibrary
@@ -58,8 +58,9 @@ def run_nlp(
     rho: float,
     bound: np.ndarray,
     x0: np.ndarray | None = None,
+    form: Formulation = "fixed",
 ) -> NlpRun:
-    """Solve the fixed-patch NLP of ``problem`` once; never raises on solver failure.
+    """Solve the NLP of ``problem`` once; never raises on solver failure.
 
     Args:
         nlps: the NLPs and solvers.
@@ -68,8 +69,10 @@ def run_nlp(
         rho: weight of the elastic slacks [1/m].
         bound: (3,) the bound of (21) per axis [m] (W d/2 − ε − any tightening).
         x0: initial guess (default: the problem's).
+        form: ``"fixed"`` (the F-FAPA NLP) or ``"relaxed"`` (its patch rows and
+            height bounds those of a relaxation of the patch choice).
     """
-    nlp = nlps.nlp(problem.n, problem.tail, False)
+    nlp = nlps.nlp(problem.n, problem.tail, form)
     solver = nlps.solver(nlp, name)
     guess = problem.x0 if x0 is None else x0
     values = dict(problem.values)

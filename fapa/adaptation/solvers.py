@@ -18,7 +18,7 @@ from typing import Any
 import casadi as ca
 
 from fapa.adaptation.geometry import Geometry
-from fapa.adaptation.names import NlpSolver
+from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.nlp import Nlp, build_nlp
 from fapa.adaptation.problem import FapaParams
 from fapa.adaptation.transition import SumWeights
@@ -144,15 +144,15 @@ class NlpLibrary:
         self.bounds = bounds
         self.sums = sums
         self.params = params
-        self._nlps: dict[tuple[int, int, bool], Nlp] = {}
+        self._nlps: dict[tuple[int, int, Formulation], Nlp] = {}
 
-    def nlp(self, n: int, tail: int, minlp: bool) -> Nlp:
+    def nlp(self, n: int, tail: int, form: Formulation) -> Nlp:
         """The NLP of a subplan size, tail and formulation, built on first use."""
-        key = (n, tail, minlp)
+        key = (n, tail, form)
         if key not in self._nlps:
             t0 = time.perf_counter()
             self._nlps[key] = build_nlp(
-                n, tail, minlp, self.geometry, self.bounds, self.sums, self.params
+                n, tail, form, self.geometry, self.bounds, self.sums, self.params
             )
             log.debug("built FAPA NLP %s in %.1f ms", key, 1e3 * (time.perf_counter() - t0))
         return self._nlps[key]

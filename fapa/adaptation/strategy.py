@@ -6,6 +6,11 @@ A strategy (F-FAPA, V-FAPA by enumeration, V-FAPA by bonmin; made by
 assignment with the strategy's NLP solvers, in order, each with its retries:
 a small least violation again with a larger elastic weight, a solution the
 exact check of (9) rejects again with (21) tightened by the deficit.
+
+A deadline (``time.perf_counter()`` [s]) given to :meth:`Fapa.adapt` bounds
+the adaptation: no NLP solve starts after it, so the adaptation ends at most
+one NLP solve (and the check of its solution) late, with a verified plan or
+a recorded failure.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from fapa.adaptation import solve as nlp_solve
 from fapa.adaptation.build import ProblemBuilder, nlp_sizes
 from fapa.adaptation.check import Checker
 from fapa.adaptation.geometry import Geometry
-from fapa.adaptation.names import Mode, NlpSolver
+from fapa.adaptation.names import Formulation, Mode, NlpSolver
 from fapa.adaptation.problem import AdaptResult, FapaParams, FapaProblem, footstep_values
 from fapa.adaptation.solvers import NlpLibrary
 from fapa.adaptation.transition import SumWeights
@@ -33,6 +38,9 @@ from fapa.mpc import LipState, MpcParams
 from fapa.plan import Footstep, Plan
 from fapa.robot import RobotParams
 from fapa.world import World
+
+BUDGET_SPENT = "budget spent"
+"""In a status: the deadline came before the next NLP solve."""
 
 
 @dataclass(frozen=True)
@@ -93,7 +101,14 @@ class Fapa(abc.ABC):
 
     # ------------------------------------------------------------------ interface
 
-    def adapt(self, state: LipState, plan: Plan, candidate: Plan, t: float) -> AdaptResult:
+    def adapt(
+        self,
+        state: LipState,
+        plan: Plan,
+        candidate: Plan,
+        t: float,
+        deadline: float = math.inf,
+    ) -> AdaptResult:
         """Adapt the subplan at time t [s]; never raises on solver failure.
 
         Args:
@@ -101,18 +116,20 @@ class Fapa(abc.ABC):
             plan: the current plan (after previous overrides).
             candidate: the candidate plan (same footstep count and sides).
             t: time t_k [s].
+            deadline: no NLP solve starts after this ``time.perf_counter()`` [s].
 
         Raises:
             PlanError: the plans do not match.
         """
         t0 = time.perf_counter()
         problem = self.build(state, plan, candidate, t)
-        res = self._adapt(problem, t0)
+        res = self._adapt(problem, t0, deadline)
         return replace(res, solve_time=time.perf_counter() - t0)
 
     @abc.abstractmethod
-    def _adapt(self, problem: FapaProblem, t0: float) -> AdaptResult:
-        """The strategy: a result for ``problem`` (``t0``: start of the adaptation [s])."""
+    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        """The strategy: a result for ``problem`` (``t0``: start of the adaptation,
+        ``deadline``: no NLP solve after it, both ``time.perf_counter()`` [s])."""
 
     def with_margin(self, margin: float) -> Fapa:
         """The same strategy asking for ``margin`` [m] inside (21); it shares the NLPs built."""
@@ -130,14 +147,14 @@ class Fapa(abc.ABC):
         """
         sizes = nlp_sizes(plan, self.robot.bounds, self.mpc_params, self.params.horizon)
         for n, tail in sorted(sizes):
-            for minlp, name in self.nlp_solvers:
-                self.nlps.solver(self.nlps.nlp(n, tail, minlp), name)
-        return len(sizes) * len({minlp for minlp, _ in self.nlp_solvers})
+            for form, name in self.nlp_solvers:
+                self.nlps.solver(self.nlps.nlp(n, tail, form), name)
+        return len(sizes) * len({form for form, _ in self.nlp_solvers})
 
     @property
-    def nlp_solvers(self) -> tuple[tuple[bool, NlpSolver], ...]:
-        """The (big-M formulation, NLP solver) pairs the strategy uses."""
-        return tuple((False, name) for name in self.attempts)
+    def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
+        """The (formulation, NLP solver) pairs the strategy uses."""
+        return tuple(("fixed", name) for name in self.attempts)
 
     def build(
         self,
@@ -181,11 +198,12 @@ class Fapa(abc.ABC):
 
     # ------------------------------------------------------------------ F-FAPA solve
 
-    def solve(self, problem: FapaProblem) -> AdaptResult:
+    def solve(self, problem: FapaProblem, deadline: float = math.inf) -> AdaptResult:
         """Solve the F-FAPA problem of the patches of ``problem``; never raises on solver failure.
 
         Each solver of :attr:`attempts` in turn until one gives a verified plan
-        or shows the problem infeasible (``found=False`` with the reason).
+        or shows the problem infeasible (``found=False`` with the reason). No
+        NLP solve starts after ``deadline`` (``time.perf_counter()`` [s]).
         """
         t0 = time.perf_counter()
         impossible = self.geometry.unreachable(problem)
@@ -194,7 +212,7 @@ class Fapa(abc.ABC):
         solves = 0
         statuses: list[str] = []
         for name in self.attempts:
-            attempt = self._attempt(problem, name)
+            attempt = self._attempt(problem, name, deadline)
             solves += attempt.solves
             statuses.append(attempt.status)
             if attempt.steps is not None:
@@ -209,13 +227,17 @@ class Fapa(abc.ABC):
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
         return self.sums.total * self._half - self.params.margin - tighten
 
-    def _attempt(self, problem: FapaProblem, name: NlpSolver) -> _Try:
-        """One NLP solver on ``problem``, with its retries."""
+    def _attempt(self, problem: FapaProblem, name: NlpSolver, deadline: float) -> _Try:
+        """One NLP solver on ``problem``, with its retries; none starts after ``deadline``."""
+        if time.perf_counter() >= deadline:
+            return _Try(BUDGET_SPENT, 0, final=True)
         rho = self.params.elastic_weight
         run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)))
         solves = 1
         violation = nlp_solve.violation(run.slack, self.params.margin)
         if run.success and 0.0 < violation < nlp_solve.ESCALATE:
+            if time.perf_counter() >= deadline:
+                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True)
             # Barely infeasible: a multiplier may exceed ρ. Retry with a
             # much larger weight from there.
             rho *= nlp_solve.ESCALATE_FACTOR
@@ -229,7 +251,7 @@ class Fapa(abc.ABC):
             which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
             status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
             return _Try(status, solves, final=True)
-        return self._retighten(problem, name, rho, run, status, solves)
+        return self._retighten(problem, name, rho, run, status, solves, deadline)
 
     def _retighten(
         self,
@@ -239,6 +261,7 @@ class Fapa(abc.ABC):
         run: nlp_solve.NlpRun,
         status: str,
         solves: int,
+        deadline: float,
     ) -> _Try:
         """Check a solution; while only (9) fails, re-solve with (21) tightened by its deficit."""
         tighten = np.zeros(3)
@@ -252,6 +275,8 @@ class Fapa(abc.ABC):
                 return _Try(status, solves, steps, margins)
             if margins is None or k == nlp_solve.RETIGHTEN:
                 break  # not the feasibility margin (no tightening helps), or given up
+            if time.perf_counter() >= deadline:
+                return _Try(f"{status}; rejected: {why}; {BUDGET_SPENT}", solves, final=True)
             # The smooth form of (21) was optimistic by this much: tighten.
             tighten = tighten + np.maximum(-margins, 0.0) + nlp_solve.RETIGHTEN_EXTRA
             run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(tighten), x)

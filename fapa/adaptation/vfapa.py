@@ -8,8 +8,10 @@ squared distance of its candidate to the patch (position and height).
 Assignments that are kinematically impossible (a height change outside the
 bounds, or patches farther apart than the kinematic region reaches) are
 skipped; the enumeration stops when the bound reaches the best verified cost.
-Without a time limit (``max_time``) it is exact: no assignment that could beat
-the best plan is left unsolved.
+Without a deadline (or ``max_time``) it is exact up to the local NLP solves:
+no assignment that could beat the best plan is left unsolved. Its cost grows
+as (patches per footstep)^F; :class:`~fapa.adaptation.branch.VFapaBranch`
+is the default.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import ClassVar
 
 from fapa.adaptation.names import Mode
 from fapa.adaptation.problem import AdaptResult, FapaProblem, Z
-from fapa.adaptation.strategy import Fapa
+from fapa.adaptation.strategy import BUDGET_SPENT, Fapa
 from fapa.plan import Footstep
 
 
@@ -85,8 +87,9 @@ class VFapaSearch(VFapa):
         combos.sort(key=lambda c: (c[0], c[1]))
         return [(lb, combo) for lb, _, combo in combos]
 
-    def _adapt(self, problem: FapaProblem, t0: float) -> AdaptResult:
-        max_time = self.params.max_time
+    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        if self.params.max_time is not None:
+            deadline = min(deadline, t0 + self.params.max_time)
         best: AdaptResult | None = None
         solves = skipped = 0
         last_status = "no assignment"
@@ -94,21 +97,21 @@ class VFapaSearch(VFapa):
         for lb, combo in self._ordered(problem):
             if best is not None and lb >= best.cost - 1e-12:
                 break
-            if max_time is not None and time.perf_counter() - t0 > max_time:
+            if time.perf_counter() >= deadline:
                 timed_out = True
                 break
             if self.geometry.unreachable(problem, combo):
                 skipped += 1
                 continue
             sub = problem if combo == problem.patches else self.with_patches(problem, combo)
-            res = self.solve(sub)
+            res = self.solve(sub, deadline)
             solves += res.solves
             last_status = res.status
             if res.found and (best is None or res.cost < best.cost - 1e-12):
                 best = res
         note = f"{solves} solves, {skipped} assignments impossible"
         if timed_out:
-            note += ", time limit"
+            note += f", {BUDGET_SPENT}"
         if best is None:
             status = f"no assignment found ({note}; last: {last_status})"
             return AdaptResult.failure(problem, status, solves, t0)

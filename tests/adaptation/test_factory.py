@@ -14,6 +14,7 @@ from fapa.adaptation import (
     FFapaSolver,
     Mode,
     VFapaBonmin,
+    VFapaBranch,
     VFapaSearch,
     VFapaSolver,
     make_fapa,
@@ -52,8 +53,9 @@ STRATEGIES = [
     ("f-fapa", "default", FFapa, ("sqp", "ipopt")),
     ("f-fapa", "sqp", FFapa, ("sqp",)),
     ("f-fapa", "ipopt", FFapa, ("ipopt",)),
-    ("v-fapa", "default", VFapaSearch, ("sqp", "ipopt")),
-    ("v-fapa", "ipopt", VFapaSearch, ("ipopt",)),
+    ("v-fapa", "default", VFapaBranch, ("sqp", "ipopt")),
+    ("v-fapa", "ipopt", VFapaBranch, ("ipopt",)),
+    ("v-fapa", "exhaustive", VFapaSearch, ("sqp", "ipopt")),
     ("v-fapa", "bonmin", VFapaBonmin, ("ipopt",)),
 ]
 

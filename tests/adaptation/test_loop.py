@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
-from fapa.adaptation import AdaptationLoop
+import math
+
+import pytest
+
+from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
+from fapa.errors import InputError
 from fapa.mpc import LipState
 
 from .cases import nominal
@@ -39,7 +44,28 @@ def test_a_push_is_adapted_and_counted_in_the_summary(template, scenes, params):
         0,
     )
     assert s["nlp_solves"] == res.solves and s["solve_ms"]["max"] > 0.0
+    assert s["solve_ms"]["max"] >= s["solve_ms"]["p95"] >= s["solve_ms"]["median"]
+    assert s["budget_ms"] == DEFAULT_BUDGET_MS
     hopeless = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
     same, res = loop.step(hopeless, new, plan, t)
     assert same is new and not res.found
     assert loop.summary()["failures"] == 1 and loop.failure_reasons == {res.status: 1}
+
+
+def test_a_budget_must_be_a_positive_number_of_milliseconds(template, scenes, params):
+    world, plan = scenes["empty"]
+    for bad in (0.0, -5.0, math.nan):
+        with pytest.raises(InputError, match="budget must be a positive number of ms"):
+            AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, bad)
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, math.inf)
+    assert loop.budget == math.inf and loop.summary()["budget_ms"] == math.inf
+
+
+def test_a_spent_budget_is_a_counted_failure_and_the_plan_is_kept(template, scenes, params):
+    world, plan = scenes["two-patches"]
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, 1e-6)
+    t, st = nominal("two-patches", plan, params)[450]
+    pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
+    new, res = loop.step(pushed, plan, plan, t)
+    assert new is plan and not res.found and "budget spent" in res.status
+    assert loop.summary()["failures"] == 1

@@ -10,7 +10,7 @@ from .cases import nominal
 
 def _rows_at_current_plan(fapa, problem):
     """(21)'s q per axis and every constraint row of the NLP at the current plan."""
-    nlp = fapa.nlps.nlp(problem.n, problem.tail, False)
+    nlp = fapa.nlps.nlp(problem.n, problem.tail, "fixed")
     full = problem.current.T.ravel()
     values = dict(problem.values, rho=np.array([1.0]), known=full)
     p = nlp.symbols.pack(values)

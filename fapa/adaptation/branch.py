@@ -1,0 +1,291 @@
+"""V-FAPA by best-first branch and bound over the patch assignments, within a deadline.
+
+The options of each footstep l+1 .. l+F' (its candidate's patch and the
+adjacent ones) are first reduced to those it can reach, with which option of
+each footstep can follow which of the previous one
+(:mod:`fapa.adaptation.reach`). A node of the tree assigns the first d
+footsteps, and has no child that cannot follow; its bound is the larger of
+
+- the separable bound of :meth:`VFapa.lower_bounds` over its completions
+  not solved yet (2 w_b per changed footstep, the distance of each
+  candidate to its patch);
+- the deviation cost of the convex relaxation of the remaining choices
+  (:mod:`fapa.adaptation.relax`), solved by the first NLP solver for a node
+  with at least :data:`RELAX_LEAVES` reachable leaves, which also prunes the
+  node when even the relaxation is clearly infeasible (least violation ≥ 2 mm).
+
+A leaf is the F-FAPA solve of its assignment (with the independent check).
+Nodes are expanded best first by an estimate: the parent's relaxed cost plus
+the cost of moving the relaxed footstep onto the child's patch; a node whose
+bound reaches the best verified cost is dropped. The previous solution's
+assignment (the patches of the current plan) is solved first, so that a plan
+that still works is found at once and bounds the rest; until a plan is
+found, each relaxation is also rounded to the reachable assignment nearest
+to it (a dive), solved at once.
+
+What is exact and what is not: the prefilter, the separable bound and the
+pruning by the incumbent are exact. The relaxation is convex in the patch
+choice but the NLP is not (bilinear position × timing terms of (21)), so its
+local solve is a lower bound and an infeasibility proof only up to that
+local solve, as are the F-FAPA solves the enumeration
+(:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies on. Without a deadline
+the search is otherwise complete; with one it is anytime: when the deadline
+comes it returns the best verified plan found, or a failure saying the
+budget was spent — never an unchecked plan, and no NLP solve starts after
+the deadline.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import logging
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from fapa.adaptation import solve as nlp_solve
+from fapa.adaptation.names import Formulation, NlpSolver
+from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z, footstep_values
+from fapa.adaptation.reach import Reach, Reachable
+from fapa.adaptation.relax import Relaxation
+from fapa.adaptation.strategy import BUDGET_SPENT
+from fapa.adaptation.vfapa import VFapa
+
+log = logging.getLogger(__name__)
+
+INFEASIBLE = nlp_solve.ESCALATE
+"""A relaxation whose least violation reaches this [m] prunes its node."""
+RELAX_LEAVES = 3
+"""A node with fewer reachable leaves has them solved without a relaxation."""
+
+
+@dataclass(order=True)
+class _Node:
+    """A partial assignment in the queue, ordered by its estimate."""
+
+    key: float
+    depth: int  # minus the number of footsteps assigned: deeper first on ties
+    seq: int
+    bound: float = field(compare=False)
+    assigned: tuple[int, ...] = field(compare=False)
+    guess: np.ndarray | None = field(compare=False, default=None)
+
+
+@dataclass
+class _Search:
+    """The state of one search: the tree's data, the queue, the incumbent and the counts."""
+
+    problem: FapaProblem
+    reach: Reachable
+    bounds: list[dict[int, float]]
+    deadline: float
+    best: AdaptResult | None = None
+    solved: set[tuple[int, ...]] = field(default_factory=set)
+    queue: list[_Node] = field(default_factory=list)
+    solves: int = 0
+    relaxations: int = 0
+    leaves: int = 0
+    pruned: int = 0
+    timed_out: bool = False
+    last: str = "no assignment"
+    _seq: itertools.count = field(default_factory=itertools.count)
+
+    def __post_init__(self) -> None:
+        self.options = self.reach.options
+        self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
+        self.counts = self.reach.completions()
+
+    @property
+    def incumbent(self) -> float:
+        return math.inf if self.best is None else self.best.cost
+
+    def push(
+        self, key: float, bound: float, assigned: tuple[int, ...], guess: np.ndarray | None = None
+    ) -> None:
+        node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess)
+        heapq.heappush(self.queue, node)
+
+    def late(self) -> bool:
+        if time.perf_counter() >= self.deadline:
+            self.timed_out = True
+        return self.timed_out
+
+    def children(self, assigned: tuple[int, ...]) -> list[int]:
+        """The options of the next footstep that can follow the assignment."""
+        d = len(assigned)
+        if d == 0:
+            return list(self.options[0])
+        row = self.reach.links[d - 1][self.index[d - 1][assigned[-1]]]
+        return [k for k, ok in zip(self.options[d], row, strict=True) if ok]
+
+    def reachable(self, assigned: tuple[int, ...]) -> float:
+        """The number of reachable full assignments that extend ``assigned``."""
+        if not assigned:
+            return float(np.sum(self.counts[0])) if self.counts else 1.0
+        return float(self.counts[len(assigned) - 1][self.index[len(assigned) - 1][assigned[-1]]])
+
+    def separable(self, assigned: tuple[int, ...]) -> float:
+        """Lower bound of the separable cost over the completions not solved yet."""
+        fixed = sum(self.bounds[i][k] for i, k in enumerate(assigned))
+        free = range(len(assigned), len(self.options))
+        rest = [sorted(self.bounds[i][k] for k in self.options[i]) for i in free]
+        best = fixed + sum(r[0] for r in rest)
+        first = assigned + tuple(min(self.options[i], key=self.bounds[i].__getitem__) for i in free)
+        if first not in self.solved or any(len(r) > 1 and r[1] <= r[0] for r in rest):
+            return best  # (with a tie, another leaf has the same bound)
+        # A leaf other than the best differs from it in one footstep at least.
+        return min((best - r[0] + r[1] for r in rest if len(r) > 1), default=math.inf)
+
+
+class VFapaBranch(VFapa):
+    """V-FAPA by best-first branch and bound with convex relaxations, within a deadline."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self.reach = Reach(self.geometry)
+        self.relaxation = Relaxation(self.geometry)
+
+    @property
+    def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
+        return (*super().nlp_solvers, ("relaxed", self.attempts[0]))
+
+    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        reach = self.reach.filter(problem, self.options(problem))
+        empty = [problem.l + i + 1 for i, o in enumerate(reach.options) if not o]
+        if empty:
+            msg = f"infeasible: footstep {empty[0]} reaches none of its patches"
+            return AdaptResult.failure(problem, msg, 0, t0)
+        s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
+        warm = tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
+        if all(k in o for k, o in zip(warm, reach.options, strict=True)):
+            self._leaf(s, warm, None)
+        s.push(0.0, s.separable(()), ())
+        while s.queue and not s.late():
+            node = heapq.heappop(s.queue)
+            if node.bound >= s.incumbent - 1e-12:
+                s.pruned += 1
+            elif len(node.assigned) == len(reach.options):
+                if node.assigned not in s.solved:
+                    self._leaf(s, node.assigned, node.guess)
+            else:
+                self._expand(s, node)
+        return self._result(s, t0)
+
+    def _leaf(self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:
+        """Solve the F-FAPA problem of a full assignment; keep it if it beats the incumbent."""
+        s.solved.add(combo)
+        p = s.problem
+        sub = p if combo == p.patches else self.with_patches(p, combo)
+        if guess is not None:
+            sub = self.builder.project_guess(replace(sub, x0=np.clip(guess, sub.lbx, sub.ubx)))
+        res = self.solve(sub, s.deadline)
+        log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
+        s.leaves += 1
+        s.solves += res.solves
+        s.last = res.status
+        if res.found and res.cost < s.incumbent - 1e-12:
+            s.best = res
+
+    def _expand(self, s: _Search, node: _Node) -> None:
+        """Relax a node (when it has enough leaves), then queue its children."""
+        d = len(node.assigned)
+        bound, x = node.bound, node.guess
+        relaxed_cost = bound
+        if s.reachable(node.assigned) >= RELAX_LEAVES:
+            if s.late():
+                return
+            out = self._relax(s, node)
+            if out is None:
+                s.pruned += 1
+                return
+            relaxed_cost, x = out
+            bound = max(bound, relaxed_cost)
+            if bound >= s.incumbent - 1e-12:
+                s.pruned += 1
+                return
+            if s.best is None and x is not None:
+                self._dive(s, node.assigned, x)
+                if bound >= s.incumbent - 1e-12:
+                    s.pruned += 1
+                    return
+        for k in s.children(node.assigned):
+            child = (*node.assigned, k)
+            child_bound = max(bound, s.separable(child))
+            est = relaxed_cost + (0.0 if x is None else self._move(s, x, d, k))
+            s.push(max(est, child_bound), child_bound, child, x)
+
+    def _dive(self, s: _Search, assigned: tuple[int, ...], x: np.ndarray) -> None:
+        """Solve the reachable completion nearest to a relaxed solution (if not solved yet)."""
+        d, m = len(assigned), len(s.options)
+        # Backward: the cheapest continuation from each option of each footstep.
+        cost = [np.array([self._move(s, x, m - 1, k) for k in s.options[m - 1]])]
+        for i in range(m - 2, d - 1, -1):
+            link = s.reach.links[i]
+            later = np.where(link, cost[0][None, :], math.inf).min(axis=1)
+            cost.insert(0, later + np.array([self._move(s, x, i, k) for k in s.options[i]]))
+        combo = list(assigned)
+        allowed = np.array([k in s.children(assigned) for k in s.options[d]])
+        for i in range(d, m):
+            j = int(np.argmin(np.where(allowed, cost[i - d], math.inf)))
+            if not np.isfinite(cost[i - d][j]) or not allowed[j]:
+                return
+            combo.append(s.options[i][j])
+            if i + 1 < m:
+                allowed = s.reach.links[i][j]
+        leaf = tuple(combo)
+        if leaf not in s.solved and not s.late():
+            self._leaf(s, leaf, x)
+
+    def _move(self, s: _Search, x: np.ndarray, i: int, k: int) -> float:
+        """The cost of moving footstep l+1+i of a relaxed solution onto patch k (an estimate)."""
+        fp, n = self.params, s.problem.n
+        xy = np.array([x[X * n + i + 1], x[Y * n + i + 1]])
+        dist = self.geometry.polygons[k].nearest(xy)[1]
+        dz = x[Z * n + i + 1] - self.world.patches[k].z
+        out = min(fp.w_x, fp.w_y) * dist**2 + fp.w_z * dz**2
+        cand = s.problem.candidate_patches[i]
+        if k != cand and cand in s.options[i]:
+            out += 2.0 * fp.w_b
+        return float(out)
+
+    def _relax(self, s: _Search, node: _Node) -> tuple[float, np.ndarray | None] | None:
+        """The relaxation's cost bound and solution (None: infeasible, prune the node)."""
+        p = s.problem
+        rp = self.relaxation.problem(p, s.options, node.assigned, node.guess)
+        rho, limit = self.params.elastic_weight, self._bound(np.zeros(3))
+        run = nlp_solve.run_nlp(self.nlps, rp, self.attempts[0], rho, limit, form="relaxed")
+        s.solves += 1
+        s.relaxations += 1
+        if not run.success:
+            return node.bound, None  # no information: keep the parent's bound
+        if nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
+            log.debug("relaxation %s: infeasible", node.assigned)
+            return None
+        vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
+        cost = float(np.sum(self.params.weights * (vals - p.candidate) ** 2))
+        changes = sum(
+            1 for i, k in enumerate(node.assigned) if k != p.candidate_patches[i] and not p.fixed[i]
+        )
+        missing = sum(
+            1
+            for i in range(len(node.assigned), len(s.options))
+            if p.candidate_patches[i] not in s.options[i]
+        )
+        bound = cost + 2.0 * self.params.w_b * (changes + missing)
+        log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)
+        return bound, run.x
+
+    def _result(self, s: _Search, t0: float) -> AdaptResult:
+        note = (
+            f"branch and bound: {s.solves} solves, {s.relaxations} relaxations, "
+            f"{s.leaves} assignments solved, {s.pruned} nodes pruned"
+        )
+        if s.timed_out:
+            note += f", {BUDGET_SPENT}"
+        if s.best is None:
+            status = f"no assignment found ({note}; last: {s.last})"
+            return AdaptResult.failure(s.problem, status, s.solves, t0)
+        return replace(s.best, status=f"{s.best.status} ({note})", solves=s.solves)

@@ -1,0 +1,164 @@
+"""Which patches each adapted footstep can reach: a conservative prefilter of V-FAPA's options.
+
+Footstep i lies in the kinematic region (12) of footstep i − 1, a polygon in
+the frame of i − 1 contained in a disc (centre c, radius r per side). With the
+yaw of footstep i − 1 in an interval of half-width h around θ_m (footstep l's
+yaw and (12)'s yaw bound per step), the region's centre lies within |c| h of
+R(θ_m) c (a chord is shorter than its arc), so footstep i is within
+r + |c| h of p_{i−1} + R(θ_m) c, and within the region's reach of p_{i−1}.
+An option survives when some place footstep i − 1 can be (a point when it is
+known, else any point of one of its surviving options) passes both tests and
+a height change within (12); patches are bounded by circles for the pairs.
+The pair tests are kept (:class:`Reachable`), and a backward pass drops
+options from which no option of the next footstep is reachable. Every test
+only ever over-approximates the reachable set: no feasible assignment is
+dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fapa.adaptation.geometry import CHECK_TOL, Geometry
+from fapa.adaptation.problem import TH, FapaProblem, X, Y, Z
+
+
+@dataclass(frozen=True)
+class _Disc:
+    """A disc containing one side's kinematic region: centre (2,) and radius [m]."""
+
+    centre: np.ndarray
+    radius: float
+
+
+def _disc(region: np.ndarray) -> _Disc:
+    c = region.mean(axis=0)
+    return _Disc(c, float(np.max(np.linalg.norm(region - c, axis=1))))
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Where footstep i − 1 can be: a known point or any point of some patches."""
+
+    point: np.ndarray | None  # (3,) x, y, z
+    patches: tuple[int, ...]
+    yaw: float  # middle of its yaw interval [rad]
+    half: float  # half-width of its yaw interval [rad]
+
+
+@dataclass(frozen=True)
+class Reachable:
+    """What the prefilter leaves.
+
+    Attributes:
+        options: the patches each footstep l+1 .. l+F' may still use.
+        links: per pair of consecutive footsteps (i, i+1), (|options[i]|,
+            |options[i+1]|) whether footstep i+1 on that patch can follow
+            footstep i on this one.
+    """
+
+    options: list[list[int]]
+    links: list[np.ndarray]
+
+    def completions(self) -> list[np.ndarray]:
+        """Per footstep, the number of reachable continuations from each of its options."""
+        counts = [np.ones(len(self.options[-1]))] if self.options else []
+        for m in reversed(self.links):
+            counts.insert(0, m.astype(float) @ counts[0])
+        return counts
+
+
+class Reach:
+    """The reachability prefilter of one robot and world."""
+
+    def __init__(self, geometry: Geometry) -> None:
+        self.geometry = geometry
+        robot = geometry.robot
+        self.discs = {side: _disc(robot.region_for(side)) for side in ("left", "right")}
+        self.centres = np.array([p.centroid for p in geometry.world.patches])
+        self.radii = np.array(
+            [
+                float(np.max(np.linalg.norm(p.vertices - p.centroid, axis=1)))
+                for p in geometry.world.patches
+            ]
+        )
+        self.heights = np.array([p.z for p in geometry.world.patches])
+
+    def filter(self, problem: FapaProblem, options: list[list[int]]) -> Reachable:
+        """The options of each footstep l+1 .. l+F' that a kinematically valid subplan can use.
+
+        Footsteps fixed by (20) keep their single option. A footstep may be
+        left with none: then no assignment is feasible.
+        """
+        b = self.geometry.robot.bounds
+        sides = [f.side for f in problem.current_subplan]
+        theta0 = float(problem.current[0, TH])
+        prev = _Where(problem.current[0, [X, Y, Z]], (), theta0, 0.0)
+        out: list[list[int]] = []
+        links: list[np.ndarray] = []
+        for i, opts in enumerate(options):
+            ks = np.asarray(opts, dtype=int)
+            if problem.fixed[i]:
+                m = np.ones((1, len(ks)), dtype=bool)
+            elif prev.point is not None:
+                m = self._from_point(prev, ks, sides[i + 1])[None, :]
+            else:
+                m = np.stack([self._from_patch(prev, a, ks, sides[i + 1]) for a in prev.patches])
+            keep = np.any(m, axis=0)
+            out.append([int(k) for k in ks[keep]])
+            if i:
+                links.append(m[:, keep])
+            lo = prev.yaw - prev.half + b.dtheta_min
+            hi = prev.yaw + prev.half + b.dtheta_max
+            if problem.fixed[i]:
+                cur = problem.current[i + 1]
+                prev = _Where(cur[[X, Y, Z]], (), float(cur[TH]), 0.0)
+            else:
+                prev = _Where(None, tuple(out[i]), 0.5 * (lo + hi), 0.5 * (hi - lo))
+        for i in range(len(out) - 2, -1, -1):  # backward: each option must lead on
+            keep = np.any(links[i], axis=1)
+            out[i] = [k for k, ok in zip(out[i], keep, strict=True) if ok]
+            links[i] = links[i][keep]
+            if i:
+                links[i - 1] = links[i - 1][:, keep]
+        return Reachable(out, links)
+
+    def _shift(self, prev: _Where, side: str) -> tuple[np.ndarray, float]:
+        """Centre offset R(θ_m) c [m] and radius r + |c| h [m] of the region's disc."""
+        disc = self.discs[side]
+        c, s = math.cos(prev.yaw), math.sin(prev.yaw)
+        cx, cy = disc.centre
+        radius = disc.radius + float(np.linalg.norm(disc.centre)) * min(prev.half, math.pi)
+        return np.array([c * cx - s * cy, s * cx + c * cy]), radius
+
+    def _from_point(self, prev: _Where, ks: np.ndarray, side: str) -> np.ndarray:
+        """Which patches ks a footstep of ``side`` can reach from a known footstep."""
+        assert prev.point is not None
+        geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
+        shift, radius = self._shift(prev, side)
+        dz = self.heights[ks] - prev.point[2]
+        ok = (dz >= b.dz_min - tol) & (dz <= b.dz_max + tol)
+        for j, k in enumerate(ks):
+            if ok[j]:
+                poly = geo.polygons[k]
+                ok[j] = (
+                    poly.nearest(prev.point[:2])[1] <= geo.reach + tol
+                    and poly.nearest(prev.point[:2] + shift)[1] <= radius + tol
+                )
+        return ok
+
+    def _from_patch(self, prev: _Where, a: int, ks: np.ndarray, side: str) -> np.ndarray:
+        """Which patches ks a footstep of ``side`` can reach from anywhere on patch a."""
+        geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
+        shift, radius = self._shift(prev, side)
+        dz = self.heights[ks] - self.heights[a]
+        gap = np.linalg.norm(self.centres[ks] - self.centres[a] - shift, axis=1)
+        return (
+            (dz >= b.dz_min - tol)
+            & (dz <= b.dz_max + tol)
+            & (geo.patch_dist[a, ks] <= geo.reach + tol)
+            & (gap - self.radii[ks] - self.radii[a] <= radius + tol)
+        )

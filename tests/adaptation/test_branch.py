@@ -1,0 +1,167 @@
+"""V-FAPA by branch and bound: the enumeration's plans, and a deadline it never overruns."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from helpers import nominal_states
+
+from fapa.adaptation import VFapaBranch, make_fapa
+from fapa.adaptation import solve as nlp_solve
+from fapa.adaptation.check import Checker
+from fapa.adaptation.strategy import BUDGET_SPENT
+from fapa.mpc import LipState
+
+from .cases import kicked, later, proxsuite_feasible
+from .stones import stones
+
+PUSH = np.array([-2.0, -1.0, 0.0]) / math.sqrt(5.0)
+
+
+@pytest.fixture(scope="module")
+def stone_world(template, params):
+    world, plan = stones(template)
+    return world, plan, nominal_states(plan, params)
+
+
+def _agree(a, b) -> None:
+    assert a.found == b.found, (a.status, b.status)
+    if a.found:
+        assert a.patches == b.patches, (a.status, b.status)
+        assert a.cost == pytest.approx(b.cost, rel=1e-4, abs=1e-8)
+
+
+def test_on_small_worlds_it_finds_the_enumerations_assignment_and_cost(
+    template, scenes, params, solvers
+):
+    rng = np.random.default_rng(3)
+    compared = changed = adapted_plans = 0
+    for scene in ("two-patches", "stairs"):
+        world, _ = scenes[scene]
+        enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+        branch = solvers[scene]["v-fapa"]
+        assert isinstance(branch, VFapaBranch)
+        for _ in range(30):
+            case = kicked(rng, scene, scenes, params, vmax=0.35)
+            a = enum.adapt(case.state, case.plan, case.candidate, case.t)
+            _agree(a, branch.adapt(case.state, case.plan, case.candidate, case.t))
+            compared += 1
+            cand = case.candidate.steps[a.l + 1 : a.l + len(a.subplan)]
+            changed += a.found and a.patches != tuple(
+                world.patch_at((f.x, f.y), z=f.z).index for f in cand
+            )
+            if a.found and a.adapted:
+                # a later push on the adapted plan: the warm start is the previous assignment
+                nxt = later(rng, case, a, scenes, params)
+                if nxt is not None:
+                    _agree(
+                        enum.adapt(nxt.state, nxt.plan, nxt.candidate, nxt.t),
+                        branch.adapt(nxt.state, nxt.plan, nxt.candidate, nxt.t),
+                    )
+                    adapted_plans += 1
+    assert compared == 60 and adapted_plans >= 10
+    assert changed >= 3  # some of them changed patches
+
+
+def test_on_stepping_stones_it_agrees_with_the_enumeration_with_fewer_solves(
+    template, params, stone_world
+):
+    world, plan, traj = stone_world
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    solves = {"enum": 0, "branch": 0}
+    moved = hopeless = 0
+    for k in (451, 520, 650):
+        for quarter in (0, 2, 4, 6):
+            ang = quarter * math.pi / 4 + 0.4
+            for kick in (0.1, 0.16):
+                t, st = traj[k]
+                dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
+                state = LipState(st.com, st.com_velocity + dv, st.zmp)
+                a = enum.adapt(state, plan, plan, t)
+                b = branch.adapt(state, plan, plan, t)
+                _agree(a, b)
+                solves["enum"] += a.solves
+                solves["branch"] += b.solves
+                hopeless += not a.found
+                if a.found:
+                    steps = plan.steps[a.l + 1 : a.l + len(a.subplan)]
+                    moved += a.patches != tuple(
+                        world.patch_at((f.x, f.y), z=f.z).index for f in steps
+                    )
+                    assert proxsuite_feasible(state, plan.override(b.l, b.subplan), t, params)
+    assert moved >= 2 and hopeless >= 5  # patch changes and infeasible pushes among them
+    assert 3 * solves["branch"] < solves["enum"]
+
+
+class _Clock:
+    """Records the start and end of every NLP solve and of every independent check."""
+
+    def __init__(self, monkeypatch) -> None:
+        self.solves: list[tuple[float, float]] = []
+        self.checks: list[tuple[float, float]] = []
+        run_nlp, check = nlp_solve.run_nlp, Checker.check
+
+        def timed_run(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return run_nlp(*args, **kwargs)
+            finally:
+                self.solves.append((t0, time.perf_counter()))
+
+        def timed_check(checker, *args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return check(checker, *args, **kwargs)
+            finally:
+                self.checks.append((t0, time.perf_counter()))
+
+        monkeypatch.setattr(nlp_solve, "run_nlp", timed_run)
+        monkeypatch.setattr(Checker, "check", timed_check)
+
+    def after(self, spans: list[tuple[float, float]], deadline: float) -> float:
+        """Time spent after the deadline inside these spans [s]."""
+        return sum(max(0.0, b - max(a, deadline)) for a, b in spans)
+
+
+def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_late(
+    template, params, stone_world, monkeypatch
+):
+    world, plan, traj = stone_world
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    checker = Checker(branch.geometry, params)
+    t, st = traj[451]
+    state = LipState(st.com, st.com_velocity + 0.16 * PUSH, st.zmp)
+    clock = _Clock(monkeypatch)
+    full = branch.adapt(state, plan, plan, t)
+    assert full.found and full.solves >= 6, full.status  # a search of several solves
+    longest = max(b - a for a, b in clock.solves)
+    outcomes = set()
+    for share in (0.0, 0.1, 0.25, 0.5, 0.75):
+        clock.solves.clear()
+        clock.checks.clear()
+        t0 = time.perf_counter()
+        deadline = t0 + share * full.solve_time
+        res = branch.adapt(state, plan, plan, t, deadline=deadline)
+        end = time.perf_counter()
+        assert all(a < deadline for a, _ in clock.solves)  # no NLP solve starts late
+        assert res.solves <= len(clock.solves)
+        assert sum(b > deadline for _, b in clock.solves) <= 1  # one solve may straddle it
+        longest = max([longest, *(b - a for a, b in clock.solves)])
+        # Late by at most one NLP solve (the longest measured), besides the
+        # independent check of its solution.
+        late = end - deadline - clock.after(clock.checks, deadline)
+        assert late <= longest, (share, late, longest)
+        if res.found:
+            new = plan.override(res.l, res.subplan)
+            assert float(np.min(checker.mpc_margins(state, new, t))) >= 0.0
+            assert proxsuite_feasible(state, new, t, params)
+            outcomes.add("plan")
+        else:
+            assert BUDGET_SPENT in res.status and math.isnan(res.cost)
+            assert res.subplan == plan.subplan(res.l, len(res.subplan) - 1)
+            outcomes.add("failure")
+    assert "failure" in outcomes  # the smallest budgets were too small to finish
