@@ -17,6 +17,7 @@ Writes into experiments/paper/:
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -171,6 +172,7 @@ def figures() -> None:
 def solvers() -> None:
     from fapa.adaptation import SOLVERS
 
+    load0 = os.getloadavg()[0]
     rows = [
         "| algorithm | solver | mean [ms] | std [ms] | max [ms] | solves | paper mean / std / max [ms] |",
         "| --- | --- | --- | --- | --- | --- | --- |",
@@ -197,9 +199,12 @@ def solvers() -> None:
         "# FAPA solve time per solver (Table I)\n\n"
         "F-FAPA on `empty` and V-FAPA on `two-patches`, each with the paper's push "
         "(15.6 m/s² at 4.5 s, direction (−2, −1, 0)), template plant, whole run; "
-        "one FAPA call per row of `solves` (V-FAPA's default enumerates patch assignments, "
-        "each an NLP solve, inside one call). The paper's figures were measured in MATLAB "
-        "on a Ryzen 9 5900X; ours on a 2-core machine.\n\n"
+        "one FAPA call per row of `solves` (V-FAPA's default searches the patch assignments "
+        "by branch and bound within its budget, `exhaustive` enumerates them, each an NLP "
+        "solve, inside one call). The paper's figures were measured in MATLAB "
+        f"on a Ryzen 9 5900X; ours on a {os.cpu_count()}-core machine, load average "
+        f"{load0:.2f} at the start and {os.getloadavg()[0]:.2f} at the end "
+        "(other work shares it: the times scale with the load).\n\n"
         + "\n".join(rows)
         + "\n\nRegenerate: `python experiments/reproduce_paper.py --only solvers`\n"
     )

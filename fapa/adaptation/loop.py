@@ -90,7 +90,7 @@ class AdaptationLoop:
     margin_trigger: float = 1e-3
     robust_margin: float = 0.0015
     budget: float = DEFAULT_BUDGET_MS * 1e-3
-    robust_share: float = 0.5
+    robust_share: float = 0.25
     solves: int = 0
     failures: int = 0
     adaptations: int = 0
