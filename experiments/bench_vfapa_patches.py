@@ -25,7 +25,7 @@ Writes ``experiments/vfapa/bench.json``, ``bench.md`` (the tables) and
 ``patches.png``. Timings depend on the machine's load: the load average is
 printed and recorded.
 
-    python experiments/bench_vfapa_patches.py [--jobs 1] [--tol 0.5] [--only time|push]
+    python experiments/bench_vfapa_patches.py [--jobs 1] [--tol 0.5] [--only time|push|report]
 """
 
 from __future__ import annotations
@@ -272,10 +272,18 @@ def push_phase(scenes: dict[str, str], jobs: int, tol: float, bonmin_dirs: int) 
 # ------------------------------------------------------------------ report
 
 
+def _machine(m: dict[str, Any]) -> str:
+    return (
+        f"Load average {m['load_start']:.2f} → {m['load_end']:.2f} on {m['cpus']} CPUs, "
+        f"{m['jobs']} run(s) at a time, {m['wall_s']:.0f} s."
+    )
+
+
 def tables(data: dict) -> str:
     lines = []
     if "time" in data:
         t = data["time"]
+        lines += [_machine(t["machine"]), ""]
         lines += [
             "| world | patches per footstep | exhaustive tolerates [m/s²] | method | calls "
             "| mean [ms] | p95 [ms] | max [ms] | min RTF | outcomes (0, 1/3, 2/3, 1) |",
@@ -292,6 +300,7 @@ def tables(data: dict) -> str:
     if "push" in data:
         p = data["push"]
         methods = [m for m in p["tolerated"] if p["tolerated"][m]]
+        lines += [_machine(p["machine"]), ""]
         lines += [
             f"Tolerated push on `{p['world']}` [m/s²] (push at {T_PUSH} s, 0.01 s):",
             "",
@@ -354,7 +363,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=1, help="runs in parallel (timings prefer 1)")
     ap.add_argument("--tol", type=float, default=0.5, help="bisection tolerance [m/s²]")
-    ap.add_argument("--only", choices=("time", "push"), default=None)
+    ap.add_argument(
+        "--only", choices=("time", "push", "report"), default=None, help="report: from bench.json"
+    )
     ap.add_argument("--bonmin-patches", type=float, default=7.5, help="bonmin up to this many")
     ap.add_argument("--bonmin-directions", type=int, default=2, help="bonmin's push directions")
     args = ap.parse_args()
@@ -362,26 +373,27 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     print(f"load average at start {load0:.2f} ({os.cpu_count()} CPUs)", flush=True)
     scenes = write_worlds()
-    path = OUT / "bench.json"
-    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    new: dict[str, Any] = {}
     if args.only in (None, "time"):
-        data["time"] = time_phase(scenes, args.jobs, args.tol, args.bonmin_patches)
+        new["time"] = time_phase(scenes, args.jobs, args.tol, args.bonmin_patches)
     if args.only in (None, "push"):
-        data["push"] = push_phase(scenes, args.jobs, args.tol, args.bonmin_directions)
+        new["push"] = push_phase(scenes, args.jobs, args.tol, args.bonmin_directions)
     load1 = os.getloadavg()[0]
-    data["machine"] = {
-        "cpus": os.cpu_count(),
-        "load_start": load0,
-        "load_end": load1,
-        "wall_s": round(time.perf_counter() - t0, 1),
-        "jobs": args.jobs,
-    }
+    for phase in new:
+        new[phase]["machine"] = {
+            "cpus": os.cpu_count(),
+            "load_start": load0,
+            "load_end": load1,
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "jobs": args.jobs,
+        }
+    path = OUT / "bench.json"  # the other phase's results, if any, are kept
+    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    data.update(new)
     path.write_text(json.dumps(data, indent=2) + "\n")
     text = tables(data)
     (OUT / "bench.md").write_text(
         "# V-FAPA against the patches per footstep (generated)\n\n"
-        f"Load average {data['machine']['load_start']:.2f} → {data['machine']['load_end']:.2f} "
-        f"on {data['machine']['cpus']} CPUs, {data['machine']['jobs']} run(s) at a time.\n\n"
         + text
         + "\nRegenerate: `python experiments/bench_vfapa_patches.py`\n"
     )

@@ -21,10 +21,10 @@ from fapa.world import World
 
 log = logging.getLogger(__name__)
 
-DEFAULT_BUDGET_MS = 20.0
-"""Default wall-time budget of one FAPA run in the loop [ms]: a fifth of the
-10 Hz period, so that FAPA and the ten IS-MPC ticks of the period fit in it
-with room to spare."""
+DEFAULT_BUDGET_MS = 50.0
+"""Default wall-time budget of one FAPA run in the loop [ms]: half of the 10 Hz
+period, the other half left to the ten IS-MPC ticks of the period (and to a
+machine that is not always idle: the budget is wall time)."""
 
 
 def check_budget(budget_ms: float) -> None:
@@ -90,7 +90,7 @@ class AdaptationLoop:
     margin_trigger: float = 1e-3
     robust_margin: float = 0.0015
     budget: float = DEFAULT_BUDGET_MS * 1e-3
-    robust_share: float = 0.25
+    robust_share: float = 0.5
     solves: int = 0
     failures: int = 0
     adaptations: int = 0
