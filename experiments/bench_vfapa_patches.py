@@ -59,7 +59,9 @@ METHODS = {
     "exhaustive": ("exhaustive", math.inf),
     "branch and bound": ("default", DEFAULT_BUDGET_MS),
     "bonmin": ("bonmin", math.inf),
+    "branch and bound, no budget": ("default", math.inf),
 }
+TIME_METHODS = ("exhaustive", "branch and bound", "bonmin")
 PUSH_WORLD = "stones-7"
 
 
@@ -249,24 +251,34 @@ def _push(args: tuple[str, str, tuple[float, float, float], float]) -> float:
     return tolerated(scene, method, direction, 40.0, tol)
 
 
-def push_phase(scenes: dict[str, str], jobs: int, tol: float, bonmin_dirs: int) -> dict:
+def push_phase(
+    scenes: dict[str, str],
+    jobs: int,
+    tol: float,
+    methods: list[str],
+    few: dict[str, int],
+    which: list[int],
+) -> dict:
+    """Tolerated pushes in the directions 45 k° (k in ``which``); ``few``: methods run
+    on their first directions only."""
     directions = [
         (round(math.cos(k * math.pi / 4), 6), round(math.sin(k * math.pi / 4), 6), 0.0)
-        for k in range(8)
+        for k in which
     ]
     todo = [
-        (m, d)
-        for m in METHODS
-        for i, d in enumerate(directions)
-        if m != "bonmin" or i < bonmin_dirs
+        (m, d) for m in methods for i, d in enumerate(directions) if i < few.get(m, len(directions))
     ]
     with ProcessPoolExecutor(jobs) as pool:
         got = pool.map(_push, [(scenes[PUSH_WORLD], m, d, tol) for m, d in todo])
-        out: dict[str, dict[str, float]] = {m: {} for m in METHODS}
+        out: dict[str, dict[str, float]] = {m: {} for m in methods}
         for (m, d), v in zip(todo, got, strict=True):
             out[m][str(d)] = v
             print(f"{PUSH_WORLD} {m:17s} {d}: {v:.2f} m/s²", flush=True)
-    return {"world": PUSH_WORLD, "directions": [str(d) for d in directions], "tolerated": out}
+    every = [
+        (round(math.cos(k * math.pi / 4), 6), round(math.sin(k * math.pi / 4), 6), 0.0)
+        for k in range(8)
+    ]
+    return {"world": PUSH_WORLD, "directions": [str(d) for d in every], "tolerated": out}
 
 
 # ------------------------------------------------------------------ report
@@ -312,8 +324,21 @@ def tables(data: dict) -> str:
                 f"{p['tolerated'][m][d]:.2f}" if d in p["tolerated"][m] else "—" for m in methods
             ]
             lines.append(f"| {d} | " + " | ".join(cells) + " |")
-        means = [np.mean(list(p["tolerated"][m].values())) for m in methods]
-        lines.append("| mean | " + " | ".join(f"{v:.2f}" for v in means) + " |")
+        tol = p["tolerated"]
+        means = [np.mean(list(tol[m].values())) for m in methods]
+        lines.append("| mean (its directions) | " + " | ".join(f"{v:.2f}" for v in means) + " |")
+        if "exhaustive" in tol:
+            ratios = [
+                sum(tol[m].values()) / sum(tol["exhaustive"][d] for d in tol[m])
+                if all(d in tol["exhaustive"] for d in tol[m])
+                else math.nan
+                for m in methods
+            ]
+            lines.append(
+                "| ÷ exhaustive (same directions) | "
+                + " | ".join(f"{v:.3f}" for v in ratios)
+                + " |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -368,6 +393,20 @@ def main() -> None:
     )
     ap.add_argument("--bonmin-patches", type=float, default=7.5, help="bonmin up to this many")
     ap.add_argument("--bonmin-directions", type=int, default=2, help="bonmin's push directions")
+    ap.add_argument(
+        "--push-methods",
+        nargs="+",
+        choices=list(METHODS),
+        default=["exhaustive", "branch and bound", "bonmin"],
+        help="methods of the tolerated-push phase",
+    )
+    ap.add_argument(
+        "--directions",
+        nargs="+",
+        type=int,
+        default=list(range(8)),
+        help="push directions of the tolerated-push phase, k for 45 k degrees",
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
@@ -377,7 +416,10 @@ def main() -> None:
     if args.only in (None, "time"):
         new["time"] = time_phase(scenes, args.jobs, args.tol, args.bonmin_patches)
     if args.only in (None, "push"):
-        new["push"] = push_phase(scenes, args.jobs, args.tol, args.bonmin_directions)
+        few = {"bonmin": args.bonmin_directions}
+        new["push"] = push_phase(
+            scenes, args.jobs, args.tol, args.push_methods, few, args.directions
+        )
     load1 = os.getloadavg()[0]
     for phase in new:
         new[phase]["machine"] = {
@@ -389,6 +431,8 @@ def main() -> None:
         }
     path = OUT / "bench.json"  # the other phase's results, if any, are kept
     data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    if "push" in new and "push" in data:  # the methods run before stay
+        new["push"]["tolerated"] = {**data["push"]["tolerated"], **new["push"]["tolerated"]}
     data.update(new)
     path.write_text(json.dumps(data, indent=2) + "\n")
     text = tables(data)
