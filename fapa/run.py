@@ -26,7 +26,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fapa import atomic
-from fapa.adaptation import AdaptationLoop
+from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
 from fapa.errors import FapaError, InputError
 from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolver
 from fapa.plan import Plan
@@ -60,6 +60,8 @@ class RunConfig:
             robot for the template plant).
         adapt: ``"none"``, ``"f-fapa"`` or ``"v-fapa"``.
         fapa_solver: FAPA solver name (``"default"`` picks the fastest exact one).
+        fapa_budget_ms: wall-time budget of one FAPA run [ms] (``inf``: none);
+            see :class:`fapa.adaptation.AdaptationLoop`.
         pushes: pushes to apply.
         duration: stop after this sim time [s]; default: the plan's end.
         rrd: write a rerun recording here.
@@ -79,6 +81,7 @@ class RunConfig:
     robot: str | None = None
     adapt: str = "none"
     fapa_solver: str = "default"
+    fapa_budget_ms: float = DEFAULT_BUDGET_MS
     pushes: tuple[Push, ...] = ()
     duration: float | None = None
     rrd: Path | None = None
@@ -200,7 +203,9 @@ def _run(
     world, plan = scene.build(robot)
     params = MpcParams.for_robot(robot)
     adaptation = (
-        AdaptationLoop.create(robot, world, params, config.adapt, config.fapa_solver, plan)
+        AdaptationLoop.create(
+            robot, world, params, config.adapt, config.fapa_solver, plan, config.fapa_budget_ms
+        )
         if config.adapt != "none"
         else None
     )
