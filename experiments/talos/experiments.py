@@ -7,7 +7,8 @@ parameters (``robot="talos"``: η 3.40 s⁻¹, its kinematic region and sole).
 
     python experiments/talos/experiments.py [--only scenes|pushes|bisect|realtime]
 
-Writes experiments/talos/results.md (and prints every figure).
+Writes the tables to experiments/talos/results.md (and prints every figure);
+the analysis beside them in that file is written by hand.
 """
 
 from __future__ import annotations
