@@ -88,6 +88,9 @@ class SwingClearance:
             for b in blocks
         ]
         self._half = 0.5 * np.array([sole_length, sole_width])
+        # bounding circles of the blocks: only those near a footprint are tested exactly
+        self._centres = np.array([c for c, _, _, _ in self._blocks]).reshape(-1, 2)
+        self._radii = np.array([float(np.hypot(*h)) for _, h, _, _ in self._blocks])
         self._history: list[tuple[np.ndarray, float, np.ndarray, float]] = []
         self._clock = 0.0
         self._release: tuple[int, float, float] | None = None
@@ -98,7 +101,13 @@ class SwingClearance:
     def height_under(self, xy: np.ndarray, yaw: float, grow: float = 0.0) -> float:
         """Highest terrain under a sole footprint grown by ``grow`` [m] (−inf if none)."""
         half = self._half + grow
-        heights = [z for c, h, byaw, z in self._blocks if _overlap(xy, half, yaw, c, h, byaw)]
+        near = np.hypot(*(self._centres - xy).T) <= self._radii + float(np.hypot(*half))
+        heights = [
+            z
+            for k in np.flatnonzero(near)
+            for c, h, byaw, z in (self._blocks[k],)
+            if _overlap(xy, half, yaw, c, h, byaw)
+        ]
         return max(heights) if heights else -math.inf
 
     def start(self, lift_off: SwingState) -> None:

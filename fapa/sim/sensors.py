@@ -341,11 +341,12 @@ class SensorSuite:
     def _at(self, lag: int) -> np.ndarray:
         return self._rows[self._index(lag)]
 
-    def _mean(self, lag: int, index: slice) -> np.ndarray:
+    def _mean(self, lag: int) -> np.ndarray:
+        """The mean sample over the control tick that ends ``lag`` steps before the newest."""
         lag = min(lag, self._count - 1, len(self._times) - 1)
         n = max(1, min(self._per_tick, self._count - lag))
         rows = [(self._count - 1 - lag - k) % len(self._times) for k in range(n)]
-        return self._rows[rows, index].mean(axis=0)
+        return self._rows[rows].mean(axis=0)
 
     def read(self, t: float) -> SensorReadings:
         """The readings at control time ``t`` [s] (from the samples taken so far)."""
@@ -364,7 +365,7 @@ class SensorSuite:
             + rng.normal(0, 1, nu) * p.encoder_velocity.noise
         )
         gyro = self._at(lag["gyro"])[lay.gyro] + b["gyro"] + rng.normal(0, 1, 3) * p.gyro.noise
-        acc = self._mean(lag["accelerometer"], lay.acc) + b["acc"]
+        acc = self._mean(lag["accelerometer"])[lay.acc] + b["acc"]
         acc = acc + rng.normal(0, 1, 3) * p.accelerometer.noise / math.sqrt(self._per_tick)
         self._yaw_walk += rng.normal() * p.yaw_drift * math.sqrt(self._per_tick * self._h)
         tilt = b["orientation"] + rng.normal(0, 1, 3) * p.orientation.noise
@@ -372,11 +373,11 @@ class SensorSuite:
         quat = _rotate(self._at(lag["orientation"])[lay.quat], tilt)
         wrenches = np.zeros((2, 6))
         scale = 1.0 / math.sqrt(self._per_tick)
+        mean = self._mean(lag["force"])
+        noise = rng.normal(0, 1, (2, 6)) * scale
         for i in range(2):
-            wrenches[i, :3] = self._mean(lag["force"], lay.force[i]) + b["force"][i]
-            wrenches[i, 3:] = self._mean(lag["force"], lay.torque[i]) + b["torque"][i]
-            wrenches[i, :3] += rng.normal(0, 1, 3) * p.force.noise * scale
-            wrenches[i, 3:] += rng.normal(0, 1, 3) * p.torque.noise * scale
+            wrenches[i, :3] = mean[lay.force[i]] + b["force"][i] + noise[i, :3] * p.force.noise
+            wrenches[i, 3:] = mean[lay.torque[i]] + b["torque"][i] + noise[i, 3:] * p.torque.noise
         return SensorReadings(
             t=t,
             q=q,
