@@ -322,6 +322,17 @@ def mean_yaw(a: float, b: float) -> float:
     return a + 0.5 * math.atan2(math.sin(b - a), math.cos(b - a))
 
 
+def chain_joints(model: mujoco.MjModel, base: int, body_name: str) -> set[int]:
+    """Ids of the joints on the kinematic chain from body ``base`` (excluded) to a body."""
+    body = model.body(body_name).id
+    joints: set[int] = set()
+    while body > 0 and body != base:
+        start, count = model.body_jntadr[body], model.body_jntnum[body]
+        joints.update(range(start, start + count))
+        body = model.body_parentid[body]
+    return joints
+
+
 # --------------------------------------------------------------------------- controller
 
 
@@ -398,14 +409,7 @@ class WholeBodyController:
 
     def _chain_joints(self, body_name: str) -> set[int]:
         """The joints between the base and a body (a leg: the base to a sole)."""
-        model = self.model
-        body = model.body(body_name).id
-        joints: set[int] = set()
-        while body > 0 and body != self._base_body:
-            start, count = model.body_jntadr[body], model.body_jntnum[body]
-            joints.update(range(start, start + count))
-            body = model.body_parentid[body]
-        return joints
+        return chain_joints(self.model, self._base_body, body_name)
 
     def walking_posture(self) -> np.ndarray:
         """The walking posture of ``robot.toml`` as a qpos (base from the model's qpos0)."""

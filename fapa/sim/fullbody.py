@@ -46,6 +46,7 @@ from fapa.kinematics import (
     WholeBodyGains,
     WholeBodyReference,
     WholeBodySolution,
+    chain_joints,
     yaw_of,
 )
 from fapa.robot import RobotParams
@@ -600,12 +601,7 @@ class FullBodyPlant:
     def _chain_actuators(self, body_name: str) -> np.ndarray:
         """Mask of the actuators whose joint lies between the base and the body."""
         model = self.model
-        body = model.body(body_name).id
-        joints: set[int] = set()
-        while body > 0 and body != self._base:
-            start, count = model.body_jntadr[body], model.body_jntnum[body]
-            joints.update(range(start, start + count))
-            body = model.body_parentid[body]
+        joints = chain_joints(model, self._base, body_name)
         return np.array([int(model.actuator_trnid[a, 0]) in joints for a in range(model.nu)])
 
     def servo_gains(self) -> np.ndarray:
