@@ -4,7 +4,9 @@ A reader of ``path`` sees the previous file or the complete new one, never a
 partial one. The temporary, ``.<name>.<pid>.<random>.part`` in the target's
 folder (same file system, so the rename is atomic), is unique to the process
 and the call, so two writers of the same path never share one; it is removed
-when the write fails.
+when the write fails. Every temporary of the process that is neither
+committed nor discarded is listed, so that an interrupted command (SIGINT,
+SIGTERM) removes them: :func:`discard_pending`.
 """
 
 from __future__ import annotations
@@ -14,10 +16,13 @@ import secrets
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["AtomicPath", "temporaries", "write_bytes", "write_text"]
+__all__ = ["AtomicPath", "discard_pending", "temporaries", "write_bytes", "write_text"]
 
 SUFFIX = ".part"
 """Suffix of every temporary file."""
+
+_PENDING: dict[Path, int] = {}
+"""Temporaries of this process not yet committed or discarded (path → pid that made it)."""
 
 
 class AtomicPath:
@@ -39,6 +44,7 @@ class AtomicPath:
         self.path = Path(path)
         token = secrets.token_hex(4)
         self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{token}{SUFFIX}")
+        _PENDING[self.tmp] = os.getpid()
 
     def commit(self) -> Path:
         """Rename the temporary to ``path`` (replacing it); on failure remove the temporary."""
@@ -47,11 +53,13 @@ class AtomicPath:
         except BaseException:
             self.discard()
             raise
+        _PENDING.pop(self.tmp, None)
         return self.path
 
     def discard(self) -> None:
         """Remove the temporary if it exists; ``path`` is left as it was."""
         self.tmp.unlink(missing_ok=True)
+        _PENDING.pop(self.tmp, None)
 
     def __enter__(self) -> Path:
         return self.tmp
@@ -80,6 +88,28 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     with AtomicPath(path) as tmp:
         tmp.write_bytes(data)
     return Path(path)
+
+
+def discard_pending() -> list[Path]:
+    """Remove every temporary this process made and did not commit or discard (interrupts).
+
+    Returns:
+        the temporaries removed.
+    """
+    pid = os.getpid()
+    removed = []
+    for tmp, owner in list(_PENDING.items()):
+        if owner != pid:  # a forked child does not remove its parent's files
+            continue
+        _PENDING.pop(tmp, None)
+        try:
+            tmp.unlink()
+            removed.append(tmp)
+        except FileNotFoundError:
+            pass
+        except OSError:
+            pass
+    return removed
 
 
 def temporaries(folder: str | os.PathLike[str], name: str = "*") -> list[Path]:

@@ -314,6 +314,7 @@ def walk_plan(
     first: Side = "left",
     final_stand: float = 1.0,
     t_init: float = 1.0,
+    max_footsteps: int | None = None,
 ) -> Plan:
     """Generate a straight-segment walk along a polyline.
 
@@ -331,18 +332,34 @@ def walk_plan(
         first: the foot that lifts first.
         final_stand: duration of the final standing phase [s].
         t_init: initial standing phase [s].
+        max_footsteps: refuse, before building it, a plan of more footsteps.
+
+    Raises:
+        PlanError: malformed or non-finite waypoints, a non-positive step
+            length or width, repeated waypoints, or too many footsteps.
     """
     pts = np.asarray(waypoints, dtype=float)
     if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != 2:
         raise PlanError("walk generator: waypoints must be a list of at least two [x, y] points")
-    if step_length <= 0.0 or step_width <= 0.0:
+    if not np.all(np.isfinite(pts)):
+        raise PlanError("walk generator: waypoints must be finite")
+    if not (step_length > 0.0 and step_width > 0.0):
         raise PlanError("walk generator: step_length and step_width must be positive")
     seg = np.diff(pts, axis=0)
     lengths = np.linalg.norm(seg, axis=1)
     if np.any(lengths <= 0.0):
         raise PlanError("walk generator: consecutive waypoints must differ")
     total = float(lengths.sum())
+    if not math.isfinite(total / step_length):
+        raise PlanError("walk generator: the path is too long for its step_length")
     nsteps = max(1, math.ceil(total / step_length - 1e-9))
+    if max_footsteps is not None and nsteps + 3 > max_footsteps:
+        sim = t_init + (nsteps + 2) * (t_ds + t_ss) + final_stand
+        raise PlanError(
+            f"the walk makes {nsteps + 3} footsteps, more than max_footsteps = {max_footsteps}; "
+            f"set max_footsteps = {nsteps + 3} in [plan] to allow it (about {sim:.0f} s of "
+            "simulated time; memory and run time grow with it)"
+        )
     s_values = np.linspace(0.0, total, nsteps + 1)
 
     def at(s: float) -> tuple[np.ndarray, float]:

@@ -8,20 +8,15 @@ MuJoCo model build needs in the same file (see ``robots/talos/README.md``).
 from __future__ import annotations
 
 import math
-import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fapa import checks
 from fapa.errors import RobotError
 from fapa.resources import robots_dir
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 GRAVITY = 9.81
 """Magnitude of the gravity acceleration [m/s²]."""
@@ -114,17 +109,108 @@ class RobotParams:
 
 def available_robots() -> list[str]:
     """Names of the robots shipped in ``robots/``."""
-    return sorted(p.parent.name for p in robots_dir().glob("*/robot.toml"))
+    return sorted(p.parent.name for p in robots_dir().glob("*/robot.toml") if p.is_file())
 
 
-def _get(table: dict[str, Any], key: str, where: str) -> Any:
+_TOP_FIELDS = frozenset(
+    {"description", "mass", "foot", "gait", "estimator", "observer", "sensing", "model"}
+)
+"""The tables and fields of a ``robot.toml``; ``estimator``, ``sensing`` and ``model`` are
+checked by the full-body modules that read them (:func:`fapa.run.check_config` calls them)."""
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    # field: (lo, hi, lo open), SI units
+    "mass": (0.0, 1000.0, True),
+    "length": (0.01, 1.0, False),
+    "width": (0.01, 1.0, False),
+    "com_height": (0.1, 3.0, False),
+    "swing_height": (0.0, 0.5, False),
+    "dz_min": (-1.0, 1.0, False),
+    "dz_max": (-1.0, 1.0, False),
+    "dtheta_min": (-math.pi, math.pi, False),
+    "dtheta_max": (-math.pi, math.pi, False),
+    "t_ds_min": (0.0, 10.0, True),
+    "t_ds_max": (0.0, 10.0, True),
+    "t_ss_min": (0.0, 10.0, True),
+    "t_ss_max": (0.0, 10.0, True),
+    "gain": (0.0, 1.0, True),
+    "reset_threshold": (0.0, 1.0, True),
+    "vertex": (-2.0, 2.0, False),
+}
+"""Range of each number of a ``robot.toml`` (a kinematic-region vertex: |x|, |y| ≤ 2 m)."""
+_MAX_VERTICES = 64
+
+
+def _num(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
     if key not in table:
-        raise RobotError(f"{where}: missing field {key!r}")
-    return table[key]
+        if default is None:
+            raise RobotError(f"{where}: missing field {key!r}")
+        return default
+    lo, hi, lo_open = _RANGES[key]
+    return checks.number(table[key], f"{where}.{key}", lo, hi, lo_open=lo_open, error=RobotError)
+
+
+def _section(data: dict[str, Any], key: str, where: str, fields: set[str]) -> dict[str, Any]:
+    if key not in data:
+        raise RobotError(f"{where}: missing table [{key}]")
+    t = checks.table(data[key], f"{where} [{key}]", RobotError)
+    checks.known_fields(t, fields, f"{where} [{key}]", RobotError)
+    return t
+
+
+def _region(raw: object, where: str) -> np.ndarray:
+    """A kinematic region: 3..64 finite vertices, strictly convex, counter-clockwise."""
+    if (
+        not isinstance(raw, list)
+        or not 3 <= len(raw) <= _MAX_VERTICES
+        or not all(isinstance(v, list) and len(v) == 2 for v in raw)
+    ):
+        raise RobotError(f"{where}: expected a list of 3 to {_MAX_VERTICES} [x, y] pairs")
+    v = np.array(
+        [
+            [_num({"vertex": c}, "vertex", f"{where}[{i}]") for c in pair]
+            for i, pair in enumerate(raw)
+        ]
+    )
+    e = np.roll(v, -1, axis=0) - v
+    if np.any(np.linalg.norm(e, axis=1) < 1e-6):
+        raise RobotError(f"{where}: two consecutive vertices coincide")
+    turn = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+    area = 0.5 * float(
+        np.sum(v[:, 0] * np.roll(v, -1, axis=0)[:, 1] - np.roll(v, -1, axis=0)[:, 0] * v[:, 1])
+    )
+    if np.any(turn <= 0.0) or area < 1e-4:
+        raise RobotError(
+            f"{where}: must be a strictly convex polygon, counter-clockwise, of area >= 1e-4 m² "
+            f"(got area {area:.3g} m²)"
+        )
+    return v
+
+
+def _bounds(gait: dict[str, Any], where: str) -> GaitBounds:
+    w = f"{where} [gait.bounds]"
+    names = [f.name for f in fields(GaitBounds)]
+    tab = checks.table(gait.get("bounds", {}), w, RobotError)
+    checks.known_fields(tab, set(names), w, RobotError)
+    defaults = GaitBounds()
+    b = GaitBounds(**{n: _num(tab, n, w, getattr(defaults, n)) for n in names})
+    for lo, hi in (
+        ("dz_min", "dz_max"),
+        ("dtheta_min", "dtheta_max"),
+        ("t_ds_min", "t_ds_max"),
+        ("t_ss_min", "t_ss_max"),
+    ):
+        if getattr(b, lo) > getattr(b, hi):
+            raise RobotError(
+                f"{w}.{lo}: must be <= {hi} ({getattr(b, hi):g}), got {getattr(b, lo):g}"
+            )
+    return b
 
 
 def load_robot(name: str) -> RobotParams:
     """Load the gait parameters of a shipped robot.
+
+    Every field is checked for its type and range (``_RANGES``); unknown
+    fields are refused.
 
     Args:
         name: folder name under ``robots/`` (see :func:`available_robots`).
@@ -133,34 +219,39 @@ def load_robot(name: str) -> RobotParams:
         RobotError: unknown robot (the message lists the known ones) or a
             malformed ``robot.toml`` (the message names the field).
     """
+    available = available_robots()
+    if name not in available:
+        raise RobotError(f"unknown robot {name!r}; available: {', '.join(available)}")
     path = robots_dir() / name / "robot.toml"
-    if not path.is_file():
-        raise RobotError(f"unknown robot {name!r}; available: {', '.join(available_robots())}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotError(f"{path.name} of robot {name!r}: {exc}") from exc
     where = f"robots/{name}/robot.toml"
-    gait = _get(data, "gait", where)
-    foot = _get(data, "foot", where)
-    region = np.asarray(_get(gait, "kinematic_region", where + " [gait]"), dtype=float)
-    if region.ndim != 2 or region.shape[1] != 2 or region.shape[0] < 3:
-        raise RobotError(f"{where} [gait] kinematic_region: expected a list of >= 3 [x, y] pairs")
-    bounds_tab = gait.get("bounds", {})
-    try:
-        bounds = GaitBounds(**bounds_tab)
-    except TypeError as exc:
-        raise RobotError(f"{where} [gait.bounds]: {exc}") from exc
+    data, _ = checks.read_toml(path, "robot file", RobotError)
+    checks.known_fields(data, _TOP_FIELDS, where, RobotError)
+    gait = _section(
+        data, "gait", where, {"com_height", "swing_height", "kinematic_region", "bounds"}
+    )
+    foot = _section(data, "foot", where, {"length", "width"})
+    if "observer" in data:
+        _section(data, "observer", where, {"gain", "reset_threshold"})
+        for key in ("gain", "reset_threshold"):
+            _num(data["observer"], key, f"{where} [observer]", 1.0)
+    for key in ("estimator", "sensing", "model"):
+        if key in data:
+            checks.table(data[key], f"{where} [{key}]", RobotError)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise RobotError(f"{where}: description: expected a string, got {description!r}")
+    if "kinematic_region" not in gait:
+        raise RobotError(f"{where} [gait]: missing field 'kinematic_region'")
     rest = {k: v for k, v in data.items() if k not in ("name", "description", "gait", "foot")}
     return RobotParams(
         name=name,
-        description=str(data.get("description", "")),
-        com_height=float(_get(gait, "com_height", where + " [gait]")),
-        foot_length=float(_get(foot, "length", where + " [foot]")),
-        foot_width=float(_get(foot, "width", where + " [foot]")),
-        kinematic_region=region,
-        bounds=bounds,
-        swing_height=float(gait.get("swing_height", 0.05)),
-        mass=float(data.get("mass", 1.0)),
+        description=description,
+        com_height=_num(gait, "com_height", f"{where} [gait]"),
+        foot_length=_num(foot, "length", f"{where} [foot]"),
+        foot_width=_num(foot, "width", f"{where} [foot]"),
+        kinematic_region=_region(gait["kinematic_region"], f"{where} [gait] kinematic_region"),
+        bounds=_bounds(gait, where),
+        swing_height=_num(gait, "swing_height", f"{where} [gait]", 0.05),
+        mass=_num(data, "mass", where, 1.0),
         extra=rest,
     )

@@ -10,6 +10,7 @@ no solution: the run stops there), ``fell`` (full-body plants) or ``error``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -22,14 +23,14 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fapa import atomic
+from fapa import atomic, checks
 from fapa.adaptation import AdaptationLoop
 from fapa.errors import FapaError, InputError
 from fapa.estimator import ComEstimator
 from fapa.mpc import IsMpc, LipState, MpcParams
 from fapa.plan import Plan
 from fapa.robot import RobotParams, available_robots, load_robot
-from fapa.scene import load_scene
+from fapa.scene import Scene, load_scene
 from fapa.sim.plant import Command, Plant
 from fapa.sim.push import Push
 from fapa.sim.sensors import SENSINGS, Sensing
@@ -67,6 +68,8 @@ class RunConfig:
         stop_on_infeasible: end the run at the first infeasible IS-MPC QP (the
             paper's criterion); default: on the template plant only. Otherwise
             the least-violation solution is applied and physics decides.
+        connect: stream the run live to the rerun viewer or server at this
+            gRPC URL (``rerun+http://HOST:PORT/proxy``), beside ``rrd``.
     """
 
     scene: str = "empty"
@@ -82,6 +85,7 @@ class RunConfig:
     sensing: Sensing = "ideal"
     seed: int = 0
     stop_on_infeasible: bool | None = None
+    connect: str | None = None
 
     @property
     def stops_on_infeasible(self) -> bool:
@@ -132,12 +136,27 @@ def resolve_robot(config: RunConfig) -> RobotParams:
     return load_robot(name)
 
 
+MAX_SEED = 2**32 - 1
+"""Largest sensor-noise seed."""
+
+
 def check_config(config: RunConfig) -> None:
-    """Refuse a bad configuration before anything runs.
+    """Refuse a bad configuration before anything runs or is written.
+
+    Checks the names (plant, robot, adaptation mode and solver, IS-MPC
+    backend, sensing), the robot file (for a full-body plant also its
+    ``[model]``, ``[sensing]`` and ``[estimator]`` tables), the duration in
+    (0, :data:`fapa.checks.MAX_SIM_TIME`], the seed in [0, :data:`MAX_SEED`],
+    the live-view URL, and the output paths (writable, distinct from each
+    other and from the scene file).
 
     Raises:
-        InputError: unknown plant, robot, adaptation mode or bad duration.
+        InputError: naming the option or field.
     """
+    from fapa.adaptation.names import SOLVERS, check_names
+    from fapa.mpc import BACKENDS
+    from fapa.scene import scene_path
+
     plants = ["template", *[r for r in available_robots() if r != "template"]]
     if config.plant not in plants:
         raise InputError(f"unknown plant {config.plant!r}; available: {', '.join(plants)}")
@@ -145,10 +164,70 @@ def check_config(config: RunConfig) -> None:
         raise InputError(
             f"unknown adaptation {config.adapt!r}; available: {', '.join(ADAPT_MODES)}"
         )
+    if config.adapt != "none":
+        check_names(config.adapt, config.fapa_solver)
+    elif not any(config.fapa_solver in names for names in SOLVERS.values()):
+        valid = sorted({n for names in SOLVERS.values() for n in names})
+        raise InputError(
+            f"unknown FAPA solver {config.fapa_solver!r}; available: {', '.join(valid)}"
+        )
+    if config.mpc_backend not in BACKENDS:
+        raise InputError(
+            f"unknown IS-MPC backend {config.mpc_backend!r}; available: {', '.join(BACKENDS)}"
+        )
     if config.sensing not in SENSINGS:
         raise InputError(f"unknown sensing {config.sensing!r}; available: {', '.join(SENSINGS)}")
-    if config.duration is not None and not (config.duration > 0 and math.isfinite(config.duration)):
-        raise InputError(f"duration must be a positive number of seconds, got {config.duration}")
+    if config.duration is not None:
+        checks.number(config.duration, "duration [s]", 0.0, checks.MAX_SIM_TIME, lo_open=True)
+    checks.integer(config.seed, "seed", 0, MAX_SEED)
+    robot = resolve_robot(config)
+    if config.plant != "template":
+        _check_full_body(robot)
+    if config.connect is not None:
+        from fapa.viz.live import check_url
+
+        check_url(config.connect)
+    scene = scene_path(config.scene)
+    checks.check_paths(
+        {"--rrd": config.rrd, "--summary": config.summary},
+        {"the scene file": scene, "the robot file": robot.folder / "robot.toml"},
+    )
+
+
+def _check_full_body(robot: RobotParams) -> None:
+    """The full-body tables of a robot file, read as the plant will read them."""
+    from fapa.errors import RobotError
+    from fapa.estimation.estimator import estimator_params
+    from fapa.sim.mjcf import model_config
+    from fapa.sim.sensors import sensing_params
+
+    try:
+        model_config(robot)
+        sensing_params(robot.extra, robot.name)
+        estimator_params(robot.extra, robot.name)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise RobotError(f"robots/{robot.name}/robot.toml: malformed field: {exc}") from exc
+
+
+def prepare(config: RunConfig) -> tuple[RobotParams, Scene, World, Plan]:
+    """Check a run and build what it runs on: (robot, scene, world, candidate plan).
+
+    Raises:
+        InputError: :func:`check_config`'s, a scene that does not build for the
+            robot, or a push that does not end before the run does.
+    """
+    check_config(config)
+    robot = resolve_robot(config)
+    scene = load_scene(config.scene)
+    world, plan = scene.build(robot)
+    end = config.duration if config.duration is not None else plan.duration
+    for p in config.pushes:
+        if p.t_end > end + 1e-9:
+            raise InputError(
+                f"push {p.spec()} ends at {p.t_end:g} s, after the run ends ({end:g} s"
+                f"{'' if config.duration is not None else ': the end of the plan'})"
+            )
+    return robot, scene, world, plan
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
@@ -188,10 +267,7 @@ def _run(
     keep_ticks: bool,
     on_tick: Callable[[TickRecord], None] | None,
 ) -> RunResult:
-    check_config(config)
-    robot = resolve_robot(config)
-    scene = load_scene(config.scene)
-    world, plan = scene.build(robot)
+    robot, scene, world, plan = prepare(config)
     params = MpcParams.for_robot(robot)
     mpc = IsMpc(params, backend=config.mpc_backend)
     adaptation = (
@@ -201,11 +277,14 @@ def _run(
     )
 
     recorder = None
-    if config.rrd is not None:
+    if config.rrd is not None or config.connect is not None:
         from fapa.viz import RunRecorder  # rerun only when a recording is asked for
 
         recorder = RunRecorder(
-            Path(config.rrd), foot_length=robot.foot_length, foot_width=robot.foot_width
+            None if config.rrd is None else Path(config.rrd),
+            connect=config.connect,
+            foot_length=robot.foot_length,
+            foot_width=robot.foot_width,
         )
         recorder.log_world(world)
         recorder.log_candidate_plan(plan)
@@ -392,10 +471,10 @@ def _run(
             t = n_ticks * params.dt
     except FapaError as exc:
         outcome, reason = "error", f"{type(exc).__name__}: {exc}"
-        log.exception("run failed")
+        log.debug("run failed", exc_info=True)
     except Exception as exc:  # an internal failure is a recorded outcome, not a traceback
         outcome, reason = "error", f"internal error: {type(exc).__name__}: {exc}"
-        log.exception("run failed")
+        log.debug("run failed", exc_info=True)
     wall = time.perf_counter() - wall0
     timing = getattr(getattr(plant, "plant", None), "timing", None)
     if callable(timing) and config.plant != "template":
@@ -435,8 +514,7 @@ def _run(
         ],
     }
     if recorder is not None:
-        recorder.close(ok=True)
-        summary["rrd"] = str(config.rrd)
+        summary.update(close_recording(recorder, config))
     if config.summary is not None:
         write_summary(Path(config.summary), summary)
     return RunResult(
@@ -447,6 +525,22 @@ def _run(
         candidate=candidate,
         world=world,
     )
+
+
+def close_recording(recorder: Any, config: RunConfig) -> dict[str, Any]:
+    """Finish the recording; the summary's ``rrd`` (None when it failed) and ``recording_error``.
+
+    A recording that fails (a full disk, a lost viewer) does not lose the run:
+    the summary says so and is written all the same.
+    """
+    try:
+        recorder.close(ok=True)
+    except Exception as exc:
+        log.debug("recording failed", exc_info=True)
+        with contextlib.suppress(Exception):
+            recorder.close(ok=False)
+        return {"rrd": None, "recording_error": f"{type(exc).__name__}: {exc}"}
+    return {"rrd": None if config.rrd is None else str(config.rrd), "recording_error": None}
 
 
 def _executed(plan: Plan, t: float) -> int:

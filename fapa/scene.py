@@ -12,32 +12,63 @@ A scene is ``scenes/<name>.toml`` (or any path)::
     waypoints = [[0.0, 0.0], [2.0, 0.0]]
     step_length = 0.25; step_width = 0.2; t_ds = 0.4; t_ss = 0.6
     first = "left"; t_init = 1.0; final_stand = 1.0
+    # max_footsteps = 2000           # allow a plan longer than MAX_FOOTSTEPS
 
     # ... or explicit footsteps (z defaults to the height of the terrain under it)
     # [[plan.footsteps]]
     # x = 0.0; y = 0.1; theta = 0.0; t_ds = 0.0; t_ss = 0.0; side = "left"
 
-The same file builds the template world and the MuJoCo terrain.
+The same file builds the template world and the MuJoCo terrain. Ranges
+(refused outside, naming the field): coordinates within
+:data:`fapa.checks.WORLD_EXTENT`, block sizes in (0, 2·extent], at most
+:data:`MAX_BLOCKS` blocks, ``step_length`` and ``step_width`` in
+[0.01, 2] m, ``t_ds`` and ``t_ss`` in (0, 10] s, ``t_init`` and
+``final_stand`` in [0, 60] s, at most ``max_footsteps`` footsteps (default
+:data:`MAX_FOOTSTEPS`, up to :data:`FOOTSTEPS_LIMIT`).
 """
 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fapa import checks
+from fapa.checks import WORLD_EXTENT
 from fapa.errors import FapaError, SceneError
 from fapa.plan import Footstep, Plan, validate_plan, walk_plan
 from fapa.resources import scenes_dir
 from fapa.robot import RobotParams
 from fapa.world import Block, World, build_world
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+MAX_BLOCKS = 1000
+"""Most terrain blocks in a scene."""
+MAX_FOOTSTEPS = 1000
+"""Most footsteps of a plan unless its ``max_footsteps`` field allows more."""
+FOOTSTEPS_LIMIT = 100_000
+"""Largest ``max_footsteps`` a scene may ask for."""
+MAX_WAYPOINTS = 1000
+"""Most waypoints of a walk."""
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    # field: (lo, hi, lo open)
+    "x": (-WORLD_EXTENT, WORLD_EXTENT, False),
+    "y": (-WORLD_EXTENT, WORLD_EXTENT, False),
+    "z": (-WORLD_EXTENT, WORLD_EXTENT, False),
+    "lx": (0.0, 2.0 * WORLD_EXTENT, True),
+    "ly": (0.0, 2.0 * WORLD_EXTENT, True),
+    "yaw": (-2.0 * math.pi, 2.0 * math.pi, False),
+    "theta": (-2.0 * math.pi, 2.0 * math.pi, False),
+    "step_length": (0.01, 2.0, False),
+    "step_width": (0.01, 2.0, False),
+    "t_ds": (0.0, 10.0, True),
+    "t_ss": (0.0, 10.0, True),
+    "t_init": (0.0, 60.0, False),
+    "final_stand": (0.0, 60.0, False),
+}
+"""Range of each numeric field of a scene [m, rad, s]."""
+_STEP_TIMES = (0.0, 60.0, False)
+"""Range of an explicit footstep's t_ds and t_ss (the last t_ss is the final stand) [s]."""
 
 _BLOCK_FIELDS = {"x", "y", "lx", "ly", "z", "yaw"}
 _WALK_FIELDS = {
@@ -50,6 +81,7 @@ _WALK_FIELDS = {
     "first",
     "t_init",
     "final_stand",
+    "max_footsteps",
 }
 _STEP_FIELDS = {"x", "y", "z", "theta", "t_ds", "t_ss", "side"}
 _TOP_FIELDS = {"description", "blocks", "plan"}
@@ -92,61 +124,36 @@ class Scene:
     def _plan(self, world: World) -> Plan:
         where = f"{self.path.name} [plan]"
         p = self.plan
+        limit = _max_footsteps(p, where)
         if "footsteps" in p:
-            extra = set(p) - {"footsteps", "t_init"}
-            if extra:
-                raise SceneError(f"{where}: unknown field(s) {sorted(extra)} beside footsteps")
-            steps = []
-            for i, f in enumerate(p["footsteps"]):
-                w = f"{where} footsteps[{i}]"
-                if not isinstance(f, dict):
-                    raise SceneError(f"{w}: expected a table")
-                unknown = set(f) - _STEP_FIELDS
-                if unknown:
-                    raise SceneError(f"{w}: unknown field(s) {sorted(unknown)}")
-                x, y = _num(f, "x", w), _num(f, "y", w)
-                z = f.get("z")
-                if z is None:
-                    h = world.height_at((x, y))
-                    if h is None:
-                        raise SceneError(f"{w}: ({x}, {y}) is off the terrain")
-                    z = h
-                side = f.get("side")
-                if side not in ("left", "right"):
-                    raise SceneError(f"{w}.side: expected 'left' or 'right', got {side!r}")
-                steps.append(
-                    Footstep(
-                        x,
-                        y,
-                        _num({"z": z}, "z", w),
-                        _num(f, "theta", w, 0.0),
-                        _num(f, "t_ds", w, 0.0),
-                        _num(f, "t_ss", w, 0.0),
-                        side,
-                    )
-                )
-            if len(steps) < 3:
-                raise SceneError(f"{where}: footsteps needs at least 3 entries")
-            return Plan(tuple(steps), _num(p, "t_init", where, 1.0))
+            checks.known_fields(p, {"footsteps", "t_init", "max_footsteps"}, where, SceneError)
+            return _explicit_plan(p, world, where, limit)
         gen = p.get("generator")
         if gen != "walk":
             raise SceneError(f"{where}.generator: expected 'walk' or a footsteps list, got {gen!r}")
-        unknown = set(p) - _WALK_FIELDS
-        if unknown:
-            raise SceneError(f"{where}: unknown field(s) {sorted(unknown)}")
+        checks.known_fields(p, _WALK_FIELDS, where, SceneError)
         wps = p.get("waypoints")
         if (
             not isinstance(wps, list)
-            or len(wps) < 2
+            or not 2 <= len(wps) <= MAX_WAYPOINTS
             or not all(isinstance(q, list) and len(q) == 2 for q in wps)
         ):
-            raise SceneError(f"{where}.waypoints: expected a list of at least two [x, y] pairs")
+            raise SceneError(
+                f"{where}.waypoints: expected a list of 2 to {MAX_WAYPOINTS} [x, y] pairs"
+            )
+        points = [
+            [
+                _num({"x": q[0]}, "x", f"{where}.waypoints[{i}]"),
+                _num({"y": q[1]}, "y", f"{where}.waypoints[{i}]"),
+            ]
+            for i, q in enumerate(wps)
+        ]
         first = p.get("first", "left")
         if first not in ("left", "right"):
             raise SceneError(f"{where}.first: expected 'left' or 'right', got {first!r}")
         try:
             return walk_plan(
-                [[float(a), float(c)] for a, c in wps],
+                points,
                 step_length=_num(p, "step_length", where),
                 step_width=_num(p, "step_width", where),
                 t_ds=_num(p, "t_ds", where),
@@ -155,11 +162,51 @@ class Scene:
                 first=first,
                 final_stand=_num(p, "final_stand", where, 1.0),
                 t_init=_num(p, "t_init", where, 1.0),
+                max_footsteps=limit,
             )
-        except (TypeError, ValueError) as exc:
-            raise SceneError(f"{where}.waypoints: {exc}") from exc
         except FapaError as exc:
             raise SceneError(f"{where}: {exc}") from exc
+
+
+def _max_footsteps(p: dict[str, Any], where: str) -> int:
+    if "max_footsteps" not in p:
+        return MAX_FOOTSTEPS
+    return checks.integer(
+        p["max_footsteps"], f"{where}.max_footsteps", 3, FOOTSTEPS_LIMIT, error=SceneError
+    )
+
+
+def _explicit_plan(p: dict[str, Any], world: World, where: str, limit: int) -> Plan:
+    raw = p["footsteps"]
+    if not isinstance(raw, list):
+        raise SceneError(f"{where}.footsteps: expected an array of tables ([[plan.footsteps]])")
+    if not 3 <= len(raw) <= limit:
+        raise SceneError(
+            f"{where}.footsteps: needs 3 to {limit} entries (max_footsteps), got {len(raw)}"
+        )
+    steps = []
+    for i, f in enumerate(raw):
+        w = f"{where} footsteps[{i}]"
+        checks.table(f, w, SceneError)
+        checks.known_fields(f, _STEP_FIELDS, w, SceneError)
+        x, y = _num(f, "x", w), _num(f, "y", w)
+        z = f.get("z")
+        if z is None:
+            h = world.height_at((x, y))
+            if h is None:
+                raise SceneError(f"{w}: ({x}, {y}) is off the terrain")
+            z = h
+        side = f.get("side")
+        if side not in ("left", "right"):
+            raise SceneError(f"{w}.side: expected 'left' or 'right', got {side!r}")
+        t_ds, t_ss = (
+            checks.number(f.get(k, 0.0), f"{w}.{k}", *_STEP_TIMES[:2], error=SceneError)
+            for k in ("t_ds", "t_ss")
+        )
+        steps.append(
+            Footstep(x, y, _num({"z": z}, "z", w), _num(f, "theta", w, 0.0), t_ds, t_ss, side)
+        )
+    return Plan(tuple(steps), _num(p, "t_init", where, 1.0))
 
 
 def _num(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
@@ -167,10 +214,8 @@ def _num(table: dict[str, Any], key: str, where: str, default: float | None = No
         if default is None:
             raise SceneError(f"{where}: missing field {key!r}")
         return default
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise SceneError(f"{where}.{key}: expected a finite number, got {v!r}")
-    return float(v)
+    lo, hi, lo_open = _RANGES[key]
+    return checks.number(table[key], f"{where}.{key}", lo, hi, lo_open=lo_open, error=SceneError)
 
 
 def available_scenes() -> list[tuple[str, str]]:
@@ -178,11 +223,31 @@ def available_scenes() -> list[tuple[str, str]]:
     out = []
     for path in sorted(scenes_dir().glob("*.toml")):
         try:
-            desc = str(tomllib.loads(path.read_text()).get("description", ""))
-        except (tomllib.TOMLDecodeError, OSError):
+            desc = str(checks.read_toml(path, "scene file", SceneError)[0].get("description", ""))
+        except SceneError:
             desc = "(unreadable)"
         out.append((path.stem, desc))
     return out
+
+
+def scene_path(name_or_path: str | Path) -> Path:
+    """The file of a shipped scene name, or the path given.
+
+    Raises:
+        SceneError: an empty name, or an unknown name (lists the shipped scenes).
+    """
+    text = str(name_or_path)
+    if not text.strip():
+        raise SceneError("empty scene name; give a shipped scene or a path to a .toml file")
+    path = Path(text)
+    if path.suffix != ".toml" and "/" not in text and "\\" not in text:
+        path = scenes_dir() / f"{text}.toml"
+        if not path.is_file():
+            names = ", ".join(n for n, _ in available_scenes())
+            raise SceneError(
+                f"unknown scene {text!r}; available: {names} (or give a path to a .toml file)"
+            )
+    return path
 
 
 def load_scene(name_or_path: str | Path) -> Scene:
@@ -192,48 +257,30 @@ def load_scene(name_or_path: str | Path) -> Scene:
         SceneError: unknown name (lists the shipped scenes), unreadable file, or
             a malformed field (names the file and the field).
     """
-    text = str(name_or_path)
-    path = Path(text)
-    if path.suffix != ".toml" and "/" not in text and "\\" not in text:
-        path = scenes_dir() / f"{text}.toml"
-        if not path.is_file():
-            names = ", ".join(n for n, _ in available_scenes())
-            raise SceneError(
-                f"unknown scene {text!r}; available: {names} (or give a path to a .toml file)"
-            )
-    if not path.is_file():
-        raise SceneError(f"scene file {text!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path.name}: not valid TOML: {exc}") from exc
-    except OSError as exc:
-        raise SceneError(f"{path.name}: cannot read: {exc}") from exc
-    unknown = set(data) - _TOP_FIELDS
-    if unknown:
-        raise SceneError(f"{path.name}: unknown top-level field(s) {sorted(unknown)}")
+    path = scene_path(name_or_path)
+    data, _ = checks.read_toml(path, "scene file", SceneError)
+    checks.known_fields(data, _TOP_FIELDS, path.name, SceneError)
     raw_blocks = data.get("blocks")
-    if not isinstance(raw_blocks, list) or not raw_blocks:
-        raise SceneError(f"{path.name}: 'blocks' must be a non-empty array of tables ([[blocks]])")
+    if not isinstance(raw_blocks, list) or not 1 <= len(raw_blocks) <= MAX_BLOCKS:
+        raise SceneError(
+            f"{path.name}: 'blocks' must be an array of 1 to {MAX_BLOCKS} tables ([[blocks]])"
+        )
     blocks = []
     for i, b in enumerate(raw_blocks):
         where = f"{path.name} blocks[{i}]"
-        if not isinstance(b, dict):
-            raise SceneError(f"{where}: expected a table")
-        unknown = set(b) - _BLOCK_FIELDS
-        if unknown:
-            raise SceneError(f"{where}: unknown field(s) {sorted(unknown)}")
+        checks.table(b, where, SceneError)
+        checks.known_fields(b, _BLOCK_FIELDS, where, SceneError)
         vals = {k: _num(b, k, where, 0.0 if k == "yaw" else None) for k in _BLOCK_FIELDS}
-        for k in ("lx", "ly"):
-            if vals[k] <= 0.0:
-                raise SceneError(f"{where}.{k}: must be > 0, got {vals[k]}")
         blocks.append(Block(**vals))
     plan = data.get("plan")
     if not isinstance(plan, dict):
         raise SceneError(f"{path.name}: missing [plan] table")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise SceneError(f"{path.name}: description: expected a string, got {description!r}")
     return Scene(
         name=path.stem,
-        description=str(data.get("description", "")),
+        description=description,
         path=path,
         blocks=tuple(blocks),
         plan=plan,

@@ -49,7 +49,7 @@ t_ss = 0.6
     [
         (
             "[[blocks]]\nx=0\ny=0\nlx=0\nly=1\nz=0\n" + GOOD_PLAN,
-            r"bad.toml blocks\[0\].lx: must be > 0",
+            r"bad.toml blocks\[0\].lx: must be in \(0, 2000\]",
         ),
         ("[[blocks]]\nx=0\ny=0\nlx=1\nly=1\n" + GOOD_PLAN, r"blocks\[0\]: missing field 'z'"),
         (
@@ -58,7 +58,7 @@ t_ss = 0.6
         ),
         (
             "[[blocks]]\nx=0\ny=0\nlx=1\nly=1\nz=0\nheight=2\n" + GOOD_PLAN,
-            r"unknown field\(s\) \['height'\]",
+            r"unknown field\(s\) 'height'",
         ),
         ("[[blocks]]\nx=0\ny=0\nlx=1\nly=1\nz=0\n", "missing \\[plan\\]"),
         ("x = [", "not valid TOML"),

@@ -12,11 +12,11 @@ from fapa.cli import main
         (SMALL.replace('["empty"]', '["empty", "moon"]'), "scenes[1]: unknown scene 'moon'"),
         (
             SMALL.replace("bisection = { lo = 0.0, hi = 16.0, tol = 4.0 }", "magnitudes = [2, -1]"),
-            "magnitudes[1]: must be >= 0",
+            "magnitudes[1]: must be in [0, 1e+06]",
         ),
         (SMALL + "colour = 'red'\n", "unknown field(s) 'colour'"),
         (SMALL.replace("tol = 4.0", "tol = 4.0, step = 1"), "bisection: unknown field(s) 'step'"),
-        (SMALL.replace("hi = 16.0", "hi = -1.0"), "bisection.hi: must be >= 0"),
+        (SMALL.replace("hi = 16.0", "hi = -1.0"), "bisection.hi: must be in [0, 1e+06]"),
         (SMALL.replace("times = [4.5]", "times = [20.0]"), "times[0]: a push at 20 s"),
         (SMALL + "plants = ['robby']\n", "plants[0]: unknown plant 'robby'"),
         (SMALL + "adapt = ['none', 'magic']\n", "adapt[1]: unknown adaptation 'magic'"),

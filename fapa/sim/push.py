@@ -14,6 +14,13 @@ import numpy as np
 
 from fapa.errors import InputError
 
+MAX_TIME = 3600.0
+"""Latest push start time [s]."""
+MAX_MAGNITUDE = 1e6
+"""Largest push magnitude [m/s²]."""
+MAX_DURATION = 10.0
+"""Longest push [s]."""
+
 PUSH_FORMAT = (
     "T:A:DX,DY,DZ[:DUR]  (start [s], magnitude [m/s²], direction, duration [s], default 0.01)"
 )
@@ -59,8 +66,9 @@ def make_push(t: float, magnitude: float, direction: object, duration: float = 0
     """A validated push; the direction is normalised.
 
     Raises:
-        InputError: non-finite values, negative magnitude or time, non-positive
-            duration, or a zero direction.
+        InputError: non-finite values, a start time, magnitude or duration
+            outside [0, MAX_TIME], [0, MAX_MAGNITUDE], (0, MAX_DURATION], or a
+            zero direction.
     """
     try:
         d = np.asarray(direction, dtype=float).reshape(3)
@@ -71,16 +79,16 @@ def make_push(t: float, magnitude: float, direction: object, duration: float = 0
         raise InputError(
             f"push values must be finite, got t={t}, A={magnitude}, dir={d}, dur={duration}"
         )
-    if t < 0.0:
-        raise InputError(f"push start time must be >= 0, got {t}")
-    if magnitude < 0.0:
-        raise InputError(f"push magnitude must be >= 0, got {magnitude}")
-    if duration <= 0.0:
-        raise InputError(f"push duration must be > 0, got {duration}")
-    n = float(np.linalg.norm(d))
-    if n == 0.0:
+    if not 0.0 <= t <= MAX_TIME:
+        raise InputError(f"push start time must be in [0, {MAX_TIME:g}] s, got {t}")
+    if not 0.0 <= magnitude <= MAX_MAGNITUDE:
+        raise InputError(f"push magnitude must be in [0, {MAX_MAGNITUDE:g}] m/s², got {magnitude}")
+    if not 0.0 < duration <= MAX_DURATION:
+        raise InputError(f"push duration must be in (0, {MAX_DURATION:g}] s, got {duration}")
+    scale = float(np.max(np.abs(d)))
+    if scale == 0.0:
         raise InputError("push direction must not be zero")
-    u = d / n
+    u = (d / scale) / float(np.linalg.norm(d / scale))  # scaled first: no overflow
     return Push(
         float(t), float(magnitude), (float(u[0]), float(u[1]), float(u[2])), float(duration)
     )

@@ -7,10 +7,12 @@ dict. On Dask each worker keeps its own server processes (a worker plugin).
 from __future__ import annotations
 
 import contextlib
+import socket
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from fapa.errors import InputError
 from fapa.sweep.workers import ServerPool, Task
@@ -61,25 +63,97 @@ def local_backend(workers: int, out: Path) -> Iterator[Callable[[Task], Future[A
         logf.close()
 
 
-@contextlib.contextmanager
-def dask_backend(address: str) -> Iterator[Callable[[Task], Future[Any]]]:
-    """The workers of the Dask cluster whose scheduler is at ``address``.
+SCHEMES = ("tcp", "tls")
+"""Schemes of a scheduler address."""
+
+
+def check_address(address: str) -> tuple[str, int]:
+    """(host, port) of a scheduler address ``[tcp://|tls://]HOST:PORT``.
 
     Raises:
-        InputError: the scheduler cannot be reached, or its cluster has no workers.
+        InputError: another scheme, no host or a port outside 1..65535.
     """
+    text = address if "://" in address else f"tcp://{address}"
+    try:
+        parts = urlsplit(text)
+        port = parts.port
+    except ValueError as exc:
+        raise InputError(f"--scheduler {address!r}: {exc}") from exc
+    if parts.scheme not in SCHEMES or not parts.hostname or port is None or not 1 <= port:
+        raise InputError(
+            f"--scheduler {address!r}: expected tcp://HOST:PORT (or tls://) with a port in 1..65535"
+        )
+    if parts.path not in ("", "/") or parts.query:
+        raise InputError(f"--scheduler {address!r}: expected tcp://HOST:PORT, nothing after it")
+    return parts.hostname, port
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """Refuse a malformed address, or one where nothing accepts a TCP connection.
+
+    Raises:
+        InputError: see :func:`check_address`; or no connection within min(timeout, 5) s.
+    """
+    host, port = check_address(address)
+    try:
+        socket.create_connection((host, port), timeout=min(timeout, 5.0)).close()
+    except OSError as exc:
+        raise InputError(
+            f"cannot connect to the Dask scheduler at {address!r}: {exc.strerror or exc}"
+        ) from exc
+
+
+def _connect(address: str, timeout: float) -> Any:
+    """A Dask client of the scheduler at ``address``, within ``timeout`` [s] whatever answers.
+
+    The client is made in a thread: a service that is not a Dask scheduler
+    can make it wait past its own timeout or fail oddly (a garbage frame
+    length); either way it becomes an InputError.
+    """
+    import threading
+
     from distributed import Client
 
-    try:
-        client = Client(address, timeout="30s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
+    probe_scheduler(address, timeout)
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(address, timeout=f"{timeout}s", set_as_default=False)
+        except BaseException as exc:  # MemoryError on a garbage frame, OSError, TimeoutError...
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, daemon=True, name="fapa-dask-connect")
+    thread.start()
+    thread.join(timeout + 5.0)
+    if "client" in box:
+        return box["client"]
+    why = box.get("error")
+    reason = f"{type(why).__name__}: {why}" if why is not None else f"no answer in {timeout:g} s"
+    raise InputError(f"no Dask scheduler answered at {address!r} ({reason})")
+
+
+@contextlib.contextmanager
+def dask_backend(address: str, timeout: float = 30.0) -> Iterator[Callable[[Task], Future[Any]]]:
+    """The workers of the Dask cluster whose scheduler is at ``address``.
+
+    Args:
+        address: ``tcp://HOST:PORT``.
+        timeout: time allowed to connect, and again to find a worker [s].
+
+    Raises:
+        InputError: a malformed address, no Dask scheduler answering within
+            ``timeout``, or a cluster without workers.
+    """
+    client = _connect(address, timeout)
     executor: Executor | None = None
     try:
         try:
-            client.wait_for_workers(1, timeout=60)
+            client.wait_for_workers(1, timeout=timeout)
         except TimeoutError as exc:
-            raise InputError(f"the Dask cluster at {address!r} has no workers") from exc
+            raise InputError(
+                f"the Dask cluster at {address!r} has no workers (waited {timeout:g} s)"
+            ) from exc
         client.register_plugin(_dask_plugin(), name=_PLUGIN_NAME)
         executor = client.get_executor(pure=False)
         ex = executor

@@ -21,8 +21,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fapa import atomic
+from fapa.checks import check_output
 from fapa.errors import InputError
-from fapa.sweep.backends import dask_backend, local_backend
+from fapa.sweep.backends import dask_backend, local_backend, probe_scheduler
 from fapa.sweep.bisection import bisection_state
 from fapa.sweep.cases import Case, expand_cases
 from fapa.sweep.report import CaseResult, summarize, summary_markdown
@@ -132,6 +133,7 @@ def run_sweep(
     scheduler: str | None = None,
     runner: Callable[[RunConfig], Mapping[str, Any]] = default_runner,
     progress: bool = False,
+    scheduler_timeout: float = 30.0,
 ) -> SweepResult:
     """Run every case of a spec, resuming from what ``out`` already holds.
 
@@ -143,32 +145,40 @@ def run_sweep(
         runner: the case runner, a module-level function ``RunConfig → summary``
             with at least ``outcome`` (pickled by reference into the worker processes).
         progress: show a progress bar on stderr.
+        scheduler_timeout: time allowed to reach the scheduler and to find a
+            worker on its cluster [s].
 
     Raises:
         InputError: a bad spec (before anything is written), a bad worker
             count, an output path that is a file, another sweep writing to
-            ``out``, or an unreachable Dask scheduler.
+            ``out``, or a Dask scheduler that is malformed, unreachable or has
+            no workers (before ``sweep.json`` is written).
     """
     wall0 = time.perf_counter()
     cases = expand_cases(spec)
     out = Path(out)
     if workers is not None and workers < 1:
         raise InputError(f"--workers: need at least 1 worker process, got {workers}")
+    if scheduler is not None:
+        probe_scheduler(scheduler, scheduler_timeout)
     if out.exists() and not out.is_dir():
         raise InputError(f"output folder {str(out)!r} is a file")
+    check_output(out / "sweep.json", "output folder")
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     with locked(out):
         remove_temporaries(runs_dir)
-        write_sweep_json(out, spec, cases)
-        recorded = {str(r["run_id"]): r for r in read_rows(out)}
+        recorded = {str(r["run_id"]): r for r in read_rows(out, set_aside=True)}
         states = [CaseProgress(c, recorded) for c in cases]
         reused = sum(s.reused for s in states)
-        if spec.rrd:
-            (out.resolve() / "rrd").mkdir(exist_ok=True)
         n_workers = workers or os.cpu_count() or 1
-        backend = dask_backend(scheduler) if scheduler else local_backend(n_workers, out)
-        new, lost = _execute(spec, states, out, backend, runner, progress)
+        backend = (
+            dask_backend(scheduler, scheduler_timeout)
+            if scheduler
+            else local_backend(n_workers, out)
+        )
+        # sweep.json names this spec once its runs can start (a refused command leaves it)
+        new, lost = _execute(spec, states, out, backend, runner, progress, cases)
         rows, results, md = _write_summary(out, spec, cases)
     log.info("sweep %s: %d new runs, %d reused, %d lost", spec.name, new, reused, lost)
     return SweepResult(
@@ -203,8 +213,12 @@ def _execute(
     backend: AbstractContextManager[Submit],
     runner: Callable[[RunConfig], Mapping[str, Any]],
     progress: bool,
+    cases: tuple[Case, ...],
 ) -> tuple[int, int]:
-    """Submit every case's runs as they become ready, store each result: (new, lost) runs."""
+    """Submit every case's runs as they become ready, store each result: (new, lost) runs.
+
+    ``sweep.json`` is written once the backend is up.
+    """
     import cloudpickle
 
     metadata = _part_metadata(spec)
@@ -216,6 +230,9 @@ def _execute(
     in_flight: dict[Future[Any], tuple[CaseProgress, float]] = {}
     try:
         with backend as submit:
+            write_sweep_json(out, spec, cases)
+            if spec.rrd:
+                rrd_dir.mkdir(exist_ok=True)
 
             def submit_ready(st: CaseProgress) -> None:
                 for m in st.ready():

@@ -1,15 +1,20 @@
 """The sweep spec: a TOML file, validated field by field (format: experiments/sweeps/README.md).
 
 Unknown fields are refused; every error is an :class:`fapa.errors.InputError`
-naming the spec and the field. What needs the scenes and plants (push times
-against each plan) is checked by :func:`fapa.sweep.cases.expand_cases`.
+naming the spec and the field. Ranges: at most :data:`MAX_DIRECTIONS`
+directions and :data:`MAX_LIST` entries per list, times in [0, 3600] s,
+magnitudes in [0, 1e6] m/s², ``push_duration`` in (0, 10] s, ``jitter`` in
+[0, 60] s, ``time_limit`` in (0, 86400] s, ``settle`` in [0, 3600] s, seeds in
+[0, 2³² − 1], a bisection of at most :data:`MAX_HALVINGS` halvings, and at most
+``max_runs`` runs in all (default :data:`MAX_RUNS`, up to :data:`RUNS_LIMIT`).
+What needs the scenes and plants (push times against each plan) is checked by
+:func:`fapa.sweep.cases.expand_cases`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,13 +22,23 @@ from typing import Any
 
 import numpy as np
 
+from fapa import checks
 from fapa.errors import InputError
+from fapa.sim.push import MAX_DURATION, MAX_MAGNITUDE, MAX_TIME
 from fapa.sweep.bisection import Bisection
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+MAX_DIRECTIONS = 360
+"""Most push directions of a spec."""
+MAX_LIST = 1000
+"""Most entries of any other list of a spec."""
+MAX_HALVINGS = 30
+"""Most halvings of a bisection: tol ≥ (hi − lo) / 2³⁰."""
+MAX_RUNS = 10_000
+"""Most runs of a spec unless its ``max_runs`` field allows more."""
+RUNS_LIMIT = 1_000_000
+"""Largest ``max_runs`` a spec may ask for."""
+RUN_COST = (15.0, 20e3)
+"""Rough cost of one template run for the messages: (CPU seconds, bytes of part file)."""
 
 _FIELDS = frozenset(
     {
@@ -46,6 +61,7 @@ _FIELDS = frozenset(
         "time_limit",
         "settle",
         "rrd",
+        "max_runs",
     }
 )
 """The fields of a spec."""
@@ -110,29 +126,44 @@ class SweepSpec:
         return d
 
 
-def is_number(v: object) -> bool:
-    """Whether v is an int or a float (not a bool)."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+is_number = checks.is_number
 
 
 def _number(
-    value: object, where: str, *, minimum: float | None = None, strict: bool = False
+    value: object,
+    where: str,
+    *,
+    minimum: float | None = None,
+    strict: bool = False,
+    maximum: float | None = None,
 ) -> float:
-    if not is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
-        raise InputError(f"{where}: expected a finite number, got {value!r}")
-    x = float(value)  # type: ignore[arg-type]
-    if minimum is not None and (x <= minimum if strict else x < minimum):
-        raise InputError(f"{where}: must be {'>' if strict else '>='} {minimum:g}, got {x:g}")
-    return x
+    return checks.number(value, where, minimum, maximum, lo_open=strict)
+
+
+def _list(raw: object, where: str, what: str, limit: int = MAX_LIST) -> list[Any]:
+    if not isinstance(raw, list) or not 1 <= len(raw) <= limit:
+        raise InputError(f"{where}: expected a list of 1 to {limit} {what}, got {_short(raw)}")
+    return raw
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:57]}..."
 
 
 def _numbers(
-    data: Mapping[str, Any], key: str, name: str, *, minimum: float | None = None
+    data: Mapping[str, Any],
+    key: str,
+    name: str,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
 ) -> tuple[float, ...]:
-    raw = data[key]
-    if not isinstance(raw, list) or not raw:
-        raise InputError(f"{name}: {key}: expected a non-empty list of numbers, got {raw!r}")
-    vals = tuple(_number(v, f"{name}: {key}[{i}]", minimum=minimum) for i, v in enumerate(raw))
+    raw = _list(data[key], f"{name}: {key}", "numbers")
+    vals = tuple(
+        _number(v, f"{name}: {key}[{i}]", minimum=minimum, maximum=maximum)
+        for i, v in enumerate(raw)
+    )
     for i, v in enumerate(vals):
         if v in vals[:i]:
             raise InputError(f"{name}: {key}[{i}]: {v:g} is listed twice")
@@ -144,9 +175,9 @@ def _strings(
 ) -> tuple[str, ...]:
     if key not in data:
         return default
-    raw = data[key]
-    if not isinstance(raw, list) or not raw or not all(isinstance(s, str) and s for s in raw):
-        raise InputError(f"{name}: {key}: expected a non-empty list of names, got {raw!r}")
+    raw = _list(data[key], f"{name}: {key}", "names")
+    if not all(isinstance(s, str) and s.strip() for s in raw):
+        raise InputError(f"{name}: {key}: expected a list of non-empty names, got {_short(raw)}")
     for i, s in enumerate(raw):
         if s in raw[:i]:
             raise InputError(f"{name}: {key}[{i}]: {s!r} is listed twice")
@@ -164,13 +195,13 @@ def _string(data: Mapping[str, Any], key: str, name: str, default: str | None) -
 
 def _directions(raw: object, name: str) -> tuple[tuple[float, float, float], ...]:
     if isinstance(raw, int) and not isinstance(raw, bool):
-        if raw < 1:
-            raise InputError(f"{name}: directions: need at least 1 direction, got {raw}")
+        checks.integer(raw, f"{name}: directions", 1, MAX_DIRECTIONS)
         angles = [2.0 * math.pi * k / raw for k in range(raw)]
         return tuple((math.cos(a), math.sin(a), 0.0) for a in angles)
-    if not isinstance(raw, list) or not raw:
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_DIRECTIONS:
         raise InputError(
-            f"{name}: directions: expected a count (e.g. 16) or a list of [dx, dy, dz], got {raw!r}"
+            f"{name}: directions: expected a count (e.g. 16) or a list of 1 to "
+            f"{MAX_DIRECTIONS} [dx, dy, dz], got {_short(raw)}"
         )
     out: list[tuple[float, float, float]] = []
     for i, d in enumerate(raw):
@@ -178,10 +209,10 @@ def _directions(raw: object, name: str) -> tuple[tuple[float, float, float], ...
         if not isinstance(d, list) or len(d) != 3:
             raise InputError(f"{where}: expected [dx, dy, dz], got {d!r}")
         v = np.array([_number(c, where) for c in d])
-        n = float(np.linalg.norm(v))
-        if n == 0.0:
+        scale = float(np.max(np.abs(v)))
+        if scale == 0.0:
             raise InputError(f"{where}: the direction must not be zero")
-        u = v / n
+        u = (v / scale) / float(np.linalg.norm(v / scale))  # scaled first: no overflow
         t = (float(u[0]), float(u[1]), float(u[2]))
         for j, prev in enumerate(out):
             if np.allclose(prev, t, atol=1e-12):
@@ -209,7 +240,7 @@ def _push_times(
     if ("times" in data) == ("phases" in data):
         raise InputError(f"{name}: give exactly one of 'times' (push start times [s]) or 'phases'")
     if "times" in data:
-        times = _numbers(data, "times", name, minimum=0.0)
+        times = _numbers(data, "times", name, minimum=0.0, maximum=MAX_TIME)
         if "phase_step" in data:
             raise InputError(f"{name}: phase_step: only used with 'phases'")
         return times, None, None
@@ -219,9 +250,7 @@ def _push_times(
             raise InputError(f"{name}: phases[{i}]: a phase is in [0, 1), got {p:g}")
     if "phase_step" not in data:
         raise InputError(f"{name}: phase_step: missing (the footstep index the phases refer to)")
-    ps = data["phase_step"]
-    if not isinstance(ps, int) or isinstance(ps, bool) or ps < 1:
-        raise InputError(f"{name}: phase_step: expected a footstep index >= 1, got {ps!r}")
+    ps = checks.integer(data["phase_step"], f"{name}: phase_step", 1, 100_000)
     return None, phases, ps
 
 
@@ -235,7 +264,7 @@ def _magnitudes(
             "({ lo = ..., hi = ..., tol = ... })"
         )
     if "magnitudes" in data:
-        return _numbers(data, "magnitudes", name, minimum=0.0), None
+        return _numbers(data, "magnitudes", name, minimum=0.0, maximum=MAX_MAGNITUDE), None
     return None, _bisection(data["bisection"], name)
 
 
@@ -251,21 +280,24 @@ def _bisection(b: object, name: str) -> Bisection:
     for k in ("lo", "hi", "tol"):
         if k not in b:
             raise InputError(f"{name}: bisection.{k}: missing")
-    lo = _number(b["lo"], f"{name}: bisection.lo", minimum=0.0)
-    hi = _number(b["hi"], f"{name}: bisection.hi", minimum=0.0)
-    tol = _number(b["tol"], f"{name}: bisection.tol", minimum=0.0, strict=True)
+    lo = _number(b["lo"], f"{name}: bisection.lo", minimum=0.0, maximum=MAX_MAGNITUDE)
+    hi = _number(b["hi"], f"{name}: bisection.hi", minimum=0.0, maximum=MAX_MAGNITUDE)
     if hi <= lo:
         raise InputError(f"{name}: bisection.hi: must be > lo ({lo:g}), got {hi:g}")
+    smallest = (hi - lo) / 2.0**MAX_HALVINGS
+    tol = _number(b["tol"], f"{name}: bisection.tol", minimum=0.0, strict=True)
+    if tol < smallest:
+        raise InputError(
+            f"{name}: bisection.tol: must be >= (hi - lo) / 2^{MAX_HALVINGS} = {smallest:.3g} "
+            f"(at most {MAX_HALVINGS} halvings), got {tol:g}"
+        )
     return Bisection(lo, hi, tol)
 
 
 def _seeds(data: Mapping[str, Any], name: str, jitter: float) -> tuple[int, ...]:
-    raw = data.get("seeds", [0])
-    if not isinstance(raw, list) or not raw:
-        raise InputError(f"{name}: seeds: expected a non-empty list of integers, got {raw!r}")
+    raw = _list(data.get("seeds", [0]), f"{name}: seeds", "integers")
     for i, s in enumerate(raw):
-        if not isinstance(s, int) or isinstance(s, bool) or s < 0:
-            raise InputError(f"{name}: seeds[{i}]: expected an integer >= 0, got {s!r}")
+        checks.integer(s, f"{name}: seeds[{i}]", 0, 2**32 - 1)
         if s in raw[:i]:
             raise InputError(f"{name}: seeds[{i}]: {s} is listed twice")
     if len(raw) > 1 and jitter == 0.0:
@@ -281,7 +313,22 @@ def _settle(data: Mapping[str, Any], name: str) -> float | None:
         return None
     if raw is True:
         raise InputError(f"{name}: settle: give seconds after the push (e.g. 3.0) or false")
-    return _number(raw, f"{name}: settle", minimum=0.0)
+    return _number(raw, f"{name}: settle", minimum=0.0, maximum=MAX_TIME)
+
+
+def _check_runs(data: Mapping[str, Any], name: str, cases: int, per_case: int) -> None:
+    """Refuse more runs than ``max_runs`` (default :data:`MAX_RUNS`), saying what they cost."""
+    limit = MAX_RUNS
+    if "max_runs" in data:
+        limit = checks.integer(data["max_runs"], f"{name}: max_runs", 1, RUNS_LIMIT)
+    runs = cases * per_case
+    if runs > limit:
+        cpu_h, size = runs * RUN_COST[0] / 3600.0, runs * RUN_COST[1] / 1e9
+        raise InputError(
+            f"{name}: the spec makes up to {runs} runs ({cases} cases x {per_case}), more than "
+            f"max_runs = {limit}; set max_runs = {runs} to allow them (roughly {cpu_h:.0f} "
+            f"CPU-hours on the template plant and {size:.1f} GB of part files)"
+        )
 
 
 def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") -> SweepSpec:
@@ -303,17 +350,33 @@ def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") ->
     times, phases, phase_step = _push_times(data, name)
     magnitudes, bisection = _magnitudes(data, name)
     push_duration = _number(
-        data.get("push_duration", 0.01), f"{name}: push_duration", minimum=0.0, strict=True
+        data.get("push_duration", 0.01),
+        f"{name}: push_duration",
+        minimum=0.0,
+        strict=True,
+        maximum=MAX_DURATION,
     )
-    jitter = _number(data.get("jitter", 0.0), f"{name}: jitter", minimum=0.0)
+    jitter = _number(data.get("jitter", 0.0), f"{name}: jitter", minimum=0.0, maximum=60.0)
     seeds = _seeds(data, name, jitter)
     time_limit = _number(
-        data.get("time_limit", 600.0), f"{name}: time_limit", minimum=0.0, strict=True
+        data.get("time_limit", 600.0),
+        f"{name}: time_limit",
+        minimum=0.0,
+        strict=True,
+        maximum=86400.0,
     )
     settle = _settle(data, name)
     rrd = data.get("rrd", False)
     if not isinstance(rrd, bool):
         raise InputError(f"{name}: rrd: expected true or false, got {rrd!r}")
+    n_times = len(times if times is not None else phases or ())
+    per_case = len(magnitudes) if magnitudes is not None else bisection.max_runs  # type: ignore[union-attr]
+    _check_runs(
+        data,
+        name,
+        len(scenes) * len(plants) * len(adapt) * len(directions) * n_times * len(seeds),
+        per_case,
+    )
     return SweepSpec(
         scenes=scenes,
         plants=plants,
@@ -346,12 +409,5 @@ def load_spec(path: str | Path) -> SweepSpec:
         InputError: missing or unreadable file, invalid TOML, or a bad field.
     """
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise InputError(f"cannot read the sweep spec {str(path)!r}: {exc.strerror}") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{p.name}: not valid TOML: {exc}") from exc
+    data, text = checks.read_toml(p, "sweep spec")
     return parse_spec(data, name=p.name, source=text)

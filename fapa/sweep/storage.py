@@ -2,7 +2,9 @@
 
 ``DIR/runs/part-<run_id>.parquet`` holds one row (columns: :func:`schema`) with
 the spec and package versions as file metadata; read them all with
-``pyarrow.parquet.read_table(DIR / "runs")`` or :func:`read_rows`.
+``pyarrow.parquet.read_table(DIR / "runs")`` or :func:`read_rows`. A part file
+that cannot be read with that schema (truncated, empty, another schema) is
+reported and skipped; a sweep moves it to ``DIR/runs/corrupt/`` and runs it again.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import datetime
 import json
+import logging
 import sys
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -20,6 +23,8 @@ from fapa.errors import InputError
 from fapa.sweep.cases import Case
 from fapa.sweep.outcomes import survived
 from fapa.sweep.spec import SweepSpec, is_number
+
+log = logging.getLogger(__name__)
 
 VOLATILE_COLUMNS = ("wall_time_s", "real_time_factor", "worker", "finished_at", "summary_json")
 """Result columns that differ between two executions of the same run (timing,
@@ -186,16 +191,69 @@ def remove_temporaries(runs_dir: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def read_rows(out: str | Path) -> list[dict[str, Any]]:
-    """Every recorded run in an output folder, as dicts (columns: :func:`schema`)."""
+CORRUPT_DIR = "corrupt"
+"""Where a sweep moves the part files it cannot read (in ``DIR/runs``)."""
+
+
+def _read_part(path: Path) -> list[dict[str, Any]]:
+    """The row of one part file; ValueError naming the problem when it is unreadable."""
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ...
+        raise ValueError(f"{type(exc).__name__}: {exc}") from exc
+    expected = schema()
+    if not table.schema.remove_metadata().equals(expected):
+        raise ValueError("its columns are not those of a part file")
+    rows: list[dict[str, Any]] = table.to_pylist()
+    if len(rows) != 1 or not rows[0]["run_id"] or path.name != f"part-{rows[0]['run_id']}.parquet":
+        raise ValueError("it does not hold the one run its name says")
+    return rows
+
+
+def _read_all(paths: list[Path]) -> list[dict[str, Any]] | None:
+    """Every part file at once, or None when one of them is not a good part file."""
     import pyarrow.dataset as ds
 
-    runs_dir = Path(out) / "runs"
-    files = sorted(str(p) for p in runs_dir.glob(PART_GLOB))
-    if not files:
-        return []
-    table = ds.dataset(files, schema=schema(), format="parquet").to_table()
+    try:
+        table = ds.dataset([str(p) for p in paths], schema=schema(), format="parquet").to_table()
+    except Exception:
+        return None
     rows: list[dict[str, Any]] = table.to_pylist()
+    names = {f"part-{r['run_id']}.parquet" for r in rows if r["run_id"]}
+    if len(rows) != len(paths) or names != {p.name for p in paths}:
+        return None
+    return rows
+
+
+def read_rows(out: str | Path, set_aside: bool = False) -> list[dict[str, Any]]:
+    """Every recorded run in an output folder, as dicts (columns: :func:`schema`).
+
+    Args:
+        out: the output folder.
+        set_aside: move unreadable part files to ``runs/corrupt/`` (hold the
+            lock); otherwise they are only skipped. Either way each is logged.
+    """
+    runs_dir = Path(out) / "runs"
+    paths = sorted(runs_dir.glob(PART_GLOB))
+    if not paths:
+        return []
+    fast = _read_all(paths)
+    if fast is not None:
+        return fast
+    rows: list[dict[str, Any]] = []
+    for path in paths:
+        try:
+            rows += _read_part(path)
+        except ValueError as exc:
+            if set_aside:
+                dest = runs_dir / CORRUPT_DIR / path.name
+                dest.parent.mkdir(exist_ok=True)
+                path.replace(dest)
+                log.warning("unreadable part file %s (%s): moved to %s, run again", path, exc, dest)
+            else:
+                log.warning("unreadable part file %s (%s): skipped", path, exc)
     return rows
 
 
@@ -214,7 +272,12 @@ def sweep_info(out: str | Path) -> dict[str, Any] | None:
     path = Path(out) / "sweep.json"
     if not path.is_file():
         return None
-    info: dict[str, Any] = json.loads(path.read_text())
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{str(path)!r} is unreadable: {exc}") from exc
+    if not isinstance(info, dict) or not isinstance(info.get("spec"), dict):
+        raise InputError(f"{str(path)!r} is not a sweep.json of fapa sweep")
     return info
 
 

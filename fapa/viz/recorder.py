@@ -65,6 +65,8 @@ class RunRecorder:
 
     Args:
         path: the recording to write; it appears only when :meth:`close` succeeds.
+            None: no file (with ``connect``).
+        connect: also stream live to the rerun viewer or server at this gRPC URL.
         application_id: rerun application id (blueprints are kept per id).
         foot_length: sole length [m].
         foot_width: sole width [m].
@@ -86,8 +88,9 @@ class RunRecorder:
 
     def __init__(
         self,
-        path: Path,
+        path: Path | None,
         *,
+        connect: str | None = None,
         application_id: str = "fapa",
         foot_length: float,
         foot_width: float,
@@ -102,13 +105,13 @@ class RunRecorder:
         self._pose_calls = 0
         self._closed = False
         self._result: Path | None = None
-        self._sink = RecordingSink(Path(path), application_id)
+        self._sink = RecordingSink(None if path is None else Path(path), application_id, connect)
         self.path = self._sink.path
         self.part = self._sink.part
         # Active, not only default: a recording opens with this layout even when
         # the viewer remembers another one for the application id.
         self._sink.rec.send_blueprint(run_blueprint(), make_active=True, make_default=True)
-        self._sink.rec.send_recording_name(self.path.stem)
+        self._sink.rec.send_recording_name(self.path.stem if self.path is not None else "fapa run")
         self._sink.static("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
         self._timing = TimingLog(self._sink)
         self._plans = PlanLog(self._sink, self._timing, half_sole)

@@ -1,7 +1,8 @@
 """The recording sink: a rerun stream saved to a file that appears only when it closes well.
 
 Every part of a recording logs through one :class:`RecordingSink`: on one
-timeline ``sim_time`` [s], to entity paths made of safe names.
+timeline ``sim_time`` [s], to entity paths made of safe names. The stream can
+also (or instead) go live to a rerun viewer over gRPC.
 """
 
 from __future__ import annotations
@@ -45,27 +46,40 @@ def time_column(times: Any) -> list[rr.TimeColumn]:
     return [rr.TimeColumn(TIMELINE, duration=times)]
 
 
+FLUSH_TIMEOUT = 30.0
+"""Time allowed to send what is left to a live viewer when the stream closes [s]."""
+
+
 class RecordingSink:
     """A rerun stream written to a temporary file beside ``path``, renamed on :meth:`close`.
 
     Args:
-        path: the recording to write (its folder is created).
+        path: the recording to write (its folder is created); None: no file.
         application_id: rerun application id.
+        connect: also stream to the rerun viewer or server at this gRPC URL.
 
     Attributes:
-        path: the recording.
-        part: the temporary file being written.
+        path: the recording, or None.
+        part: the temporary file being written, or None.
     """
 
-    def __init__(self, path: Path, application_id: str) -> None:
-        self.path = Path(path)
-        self._output = AtomicPath(self.path)
-        self.part = self._output.tmp
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+    def __init__(self, path: Path | None, application_id: str, connect: str | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self._output = None if self.path is None else AtomicPath(self.path)
+        self.part = None if self._output is None else self._output.tmp
+        self._live = connect is not None
+        sinks: list[Any] = []
+        if self.path is not None and self.part is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(self.part))
+        if connect is not None:
+            sinks.append(rr.GrpcSink(connect))
+        if not sinks:
+            raise ValueError("a recording needs a file or a viewer to go to")
         self.rec = rr.RecordingStream(application_id)
         self.rec.set_log_tick_enabled(False)
         self.rec.set_log_time_enabled(False)
-        self.rec.save(self.part)
+        self.rec.set_sinks(*sinks)
 
     def at(self, t: float) -> None:
         """Log what follows at time t [s]."""
@@ -94,15 +108,16 @@ class RecordingSink:
             ``path`` when kept, else None.
         """
         try:
-            self.rec.flush()
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT if self._live else 1e38)
         except BaseException:
             ok = False
             raise
         finally:
             self.rec.disconnect()
-            if ok:
-                self._output.commit()
-                log.info("recording written to %s", self.path)
-            else:
-                self._output.discard()
+            if self._output is not None:
+                if ok:
+                    self._output.commit()
+                    log.info("recording written to %s", self.path)
+                else:
+                    self._output.discard()
         return self.path if ok else None
