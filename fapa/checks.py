@@ -118,18 +118,18 @@ def read_text(path: Path, what: str, error: type[InputError] = InputError) -> st
         error: missing, a folder, unreadable or not UTF-8 (names the file).
     """
     if path.is_dir():
-        raise error(f"{what} {str(path)!r} is a folder, not a file")
+        raise error(f"{what} {show(path)} is a folder, not a file")
     if not path.is_file():
-        raise error(f"{what} {str(path)!r} does not exist")
+        raise error(f"{what} {show(path)} does not exist")
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise error(f"{what} {str(path)!r}: cannot read: {exc.strerror}") from exc
+        raise error(f"{what} {show(path)}: cannot read: {exc.strerror}") from exc
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(
-            f"{what} {str(path)!r}: not UTF-8 text (byte {exc.start}: {data[exc.start]:#04x})"
+            f"{what} {show(path)}: not UTF-8 text (byte {exc.start}: {data[exc.start]:#04x})"
         ) from exc
 
 
@@ -161,27 +161,32 @@ def check_output(path: Path, what: str) -> None:
         InputError: the path names a folder, lies under a file, is too long or
             its folder is not writable.
     """
-    if not str(path):
+    if not str(path) or not path.name:
         raise InputError(f"{what}: empty path")
-    if path.is_dir():
-        raise InputError(f"{what} {str(path)!r} is a folder")
     if len(os.fsencode(path.name)) > 200:
         # the temporary name adds ~30 characters to the file name; NAME_MAX is 255
-        raise InputError(f"{what} {str(path)!r}: file name longer than 200 bytes")
+        raise InputError(f"{what} {show(path)}: file name longer than 200 bytes")
+    try:
+        _check_folder(path, what)
+    except OSError as exc:
+        raise InputError(f"{what} {show(path)}: {exc.strerror or exc}") from exc
+
+
+def _check_folder(path: Path, what: str) -> None:
+    if path.is_dir():
+        raise InputError(f"{what} {show(path)} is a folder")
     folder = path.parent
     while not folder.exists():
         if folder == folder.parent:
             break
         folder = folder.parent
     if not folder.is_dir():
-        raise InputError(f"{what} {str(path)!r}: {str(folder)!r} is not a folder")
+        raise InputError(f"{what} {show(path)}: {show(folder)} is not a folder")
     try:
         fd, probe = tempfile.mkstemp(prefix=".fapa-probe-", dir=folder)
     except OSError as exc:
         reason = "no space left" if exc.errno == errno.ENOSPC else exc.strerror
-        raise InputError(
-            f"{what} {str(path)!r}: cannot write in {str(folder)!r}: {reason}"
-        ) from exc
+        raise InputError(f"{what} {show(path)}: cannot write in {show(folder)}: {reason}") from exc
     os.close(fd)
     os.unlink(probe)
 
@@ -206,8 +211,14 @@ def check_paths(outputs: Mapping[str, Path | None], inputs: Mapping[str, Path | 
         check_output(p, what)
         key = _identity(p)
         if key in seen:
-            raise InputError(f"{what} {str(p)!r} is the same file as {seen[key]}")
+            raise InputError(f"{what} {show(p)} is the same file as {seen[key]}")
         seen[key] = what
+
+
+def show(path: Path | str) -> str:
+    """A path for a message: quoted, its middle cut when longer than 80 characters."""
+    text = str(path)
+    return repr(text if len(text) <= 80 else f"{text[:38]}...{text[-38:]}")
 
 
 def _identity(path: Path) -> Path:

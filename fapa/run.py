@@ -15,7 +15,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -178,7 +178,7 @@ def check_config(config: RunConfig) -> None:
     if config.sensing not in SENSINGS:
         raise InputError(f"unknown sensing {config.sensing!r}; available: {', '.join(SENSINGS)}")
     if config.duration is not None:
-        checks.number(config.duration, "duration [s]", 0.0, checks.MAX_SIM_TIME, lo_open=True)
+        checks.number(config.duration, "duration", 0.0, checks.MAX_SIM_TIME, lo_open=True)
     checks.integer(config.seed, "seed", 0, MAX_SEED)
     robot = resolve_robot(config)
     if config.plant != "template":
@@ -258,8 +258,24 @@ def run(
     """
     # The MPC's matrices are small: multi-threaded BLAS only adds contention
     # (measured: solve-time spikes of 10-50 ms on 2 cores). One thread per run.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), _mujoco_log(config.plant != "template"):
         return _run(config, keep_ticks, on_tick)
+
+
+@contextlib.contextmanager
+def _mujoco_log(full_body: bool) -> Iterator[None]:
+    """MuJoCo's warnings go to logging, not to stdout and ``MUJOCO_LOG.TXT`` in the cwd."""
+    if not full_body:
+        yield
+        return
+    import mujoco
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: log.info("MuJoCo: %s", message.strip()))
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _run(

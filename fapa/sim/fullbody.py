@@ -553,6 +553,7 @@ class FullBodyPlant:
         h = model.opt.timestep
         self._impulse[:] = 0.0
         self._tick_dt = n_sub * h
+        t_end = float(data.time) + n_sub * h  # data.time restarts when MuJoCo resets the state
         _, self._com_velocity_start = self.true_com()
         for i in range(n_sub):
             data.ctrl[:] = targets.start + ((i + 1) * h) * targets.velocity + targets.offset
@@ -563,7 +564,7 @@ class FullBodyPlant:
             # the contact forces left in data are those that acted over this step
             mujoco.mj_rnePostConstraint(model, data)
             self._impulse += h * data.cfrc_ext[self._sole_bodies, 3:]
-        self._check_warnings()
+        self._check_warnings(t_end)
         data.xfrc_applied[self._base, :3] = 0.0
 
     # -- servo gains by support ------------------------------------------------------
@@ -716,7 +717,7 @@ class FullBodyPlant:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
-    def _check_warnings(self) -> None:
+    def _check_warnings(self, t: float) -> None:
         counts = self.data.warning.number.copy()
         if np.array_equal(counts, self._warnings_seen):
             return
@@ -725,11 +726,11 @@ class FullBodyPlant:
         for i in new:
             kind = mujoco.mjtWarning(int(i))
             info = self.data.warning[i].lastinfo
-            message = f"MuJoCo warning {kind.name} (info {info}) at t = {self.time:.3f} s"
+            message = f"MuJoCo warning {kind.name} (info {info}) by t = {t:.3f} s"
             self.mujoco_warnings.append(message)
-            log.warning(message)
             if kind in _DIVERGENCE:
                 raise SolverError(message + ": the physics diverged and MuJoCo reset the state")
+            log.warning(message)
 
 
 def _sole_ref(pose: PoseLike | SoleReference) -> SoleReference:

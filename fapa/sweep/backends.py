@@ -103,33 +103,54 @@ def probe_scheduler(address: str, timeout: float) -> None:
         ) from exc
 
 
-def _connect(address: str, timeout: float) -> Any:
-    """A Dask client of the scheduler at ``address``, within ``timeout`` [s] whatever answers.
+async def _identity(address: str, timeout: float) -> Any:
+    """What the service at ``address`` says it is (Dask's ``identity`` operation)."""
+    import asyncio
 
-    The client is made in a thread: a service that is not a Dask scheduler
-    can make it wait past its own timeout or fail oddly (a garbage frame
-    length); either way it becomes an InputError.
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await asyncio.wait_for(comm.read(), timeout)
+    finally:
+        comm.abort()
+
+
+def _check_scheduler(address: str, timeout: float) -> None:
+    """Refuse a service that is not a Dask scheduler, within ``timeout`` [s] whatever it does.
+
+    Asked in a thread of its own: a service that is not a Dask scheduler can
+    make Dask wait past its timeout or fail oddly (a garbage frame length).
+
+    Raises:
+        InputError: no Dask scheduler answered.
     """
+    import asyncio
     import threading
-
-    from distributed import Client
 
     probe_scheduler(address, timeout)
     box: dict[str, Any] = {}
 
-    def connect() -> None:
+    def ask() -> None:
         try:
-            box["client"] = Client(address, timeout=f"{timeout}s", set_as_default=False)
+            box["identity"] = asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
         except BaseException as exc:  # MemoryError on a garbage frame, OSError, TimeoutError...
             box["error"] = exc
 
-    thread = threading.Thread(target=connect, daemon=True, name="fapa-dask-connect")
+    thread = threading.Thread(target=ask, daemon=True, name="fapa-dask-identity")
     thread.start()
     thread.join(timeout + 5.0)
-    if "client" in box:
-        return box["client"]
+    identity = box.get("identity")
+    if isinstance(identity, dict) and identity.get("type") == "Scheduler":
+        return
     why = box.get("error")
-    reason = f"{type(why).__name__}: {why}" if why is not None else f"no answer in {timeout:g} s"
+    if why is not None:
+        reason = f"{type(why).__name__}: {why}" if str(why) else type(why).__name__
+    elif "identity" in box:
+        reason = "it answered, but not as a Dask scheduler"
+    else:
+        reason = f"no answer in {timeout:g} s"
     raise InputError(f"no Dask scheduler answered at {address!r} ({reason})")
 
 
@@ -145,7 +166,13 @@ def dask_backend(address: str, timeout: float = 30.0) -> Iterator[Callable[[Task
         InputError: a malformed address, no Dask scheduler answering within
             ``timeout``, or a cluster without workers.
     """
-    client = _connect(address, timeout)
+    from distributed import Client
+
+    _check_scheduler(address, timeout)
+    try:
+        client = Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
     executor: Executor | None = None
     try:
         try:

@@ -216,8 +216,13 @@ def _read_all(paths: list[Path]) -> list[dict[str, Any]] | None:
     """Every part file at once, or None when one of them is not a good part file."""
     import pyarrow.dataset as ds
 
+    expected = schema()
     try:
-        table = ds.dataset([str(p) for p in paths], schema=schema(), format="parquet").to_table()
+        dataset = ds.dataset([str(p) for p in paths], schema=expected, format="parquet")
+        for fragment in dataset.get_fragments():  # the footers: every file has the columns
+            if not fragment.physical_schema.remove_metadata().equals(expected):
+                return None
+        table = dataset.to_table()
     except Exception:
         return None
     rows: list[dict[str, Any]] = table.to_pylist()

@@ -94,8 +94,16 @@ def parse_address(text: str, default_host: str = "0.0.0.0") -> tuple[str, int]:
 
 
 def _rerun_command() -> list[str]:
-    exe = Path(sys.executable).with_name("rerun")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "rerun"]
+    """The rerun viewer binary itself (not its Python wrapper, which would outlive a stop)."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).with_name("rerun")
+        if exe.is_file():
+            return [str(exe)]
+    except ImportError:
+        pass
+    return [sys.executable, "-m", "rerun_cli"]
 
 
 @dataclass
