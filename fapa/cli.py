@@ -266,7 +266,9 @@ def _progress(config: Any, end: float) -> Any:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=round(end, 2), unit="sim s", file=sys.stderr, leave=False, delay=1.0)
+    return tqdm(
+        total=round(end, 2), desc="simulated", unit="s", file=sys.stderr, leave=False, delay=1.0
+    )
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
