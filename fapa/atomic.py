@@ -6,17 +6,26 @@ folder (same file system, so the rename is atomic), is unique to the process
 and the call, so two writers of the same path never share one; it is removed
 when the write fails. Every temporary of the process that is neither
 committed nor discarded is listed, so that an interrupted command (SIGINT,
-SIGTERM) removes them: :func:`discard_pending`.
+SIGTERM) removes them: :func:`discard_pending`; those of a killed process
+(SIGKILL) are removed by the next commit of the same target.
 """
 
 from __future__ import annotations
 
+import glob
 import os
 import secrets
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["AtomicPath", "discard_pending", "temporaries", "write_bytes", "write_text"]
+__all__ = [
+    "AtomicPath",
+    "discard_pending",
+    "remove_stale",
+    "temporaries",
+    "write_bytes",
+    "write_text",
+]
 
 SUFFIX = ".part"
 """Suffix of every temporary file."""
@@ -54,6 +63,7 @@ class AtomicPath:
             self.discard()
             raise
         _PENDING.pop(self.tmp, None)
+        remove_stale(self.path)
         return self.path
 
     def discard(self) -> None:
@@ -104,11 +114,29 @@ def discard_pending() -> list[Path]:
         _PENDING.pop(tmp, None)
         try:
             tmp.unlink()
-            removed.append(tmp)
-        except FileNotFoundError:
-            pass
         except OSError:
-            pass
+            continue
+        removed.append(tmp)
+    return removed
+
+
+def remove_stale(path: str | os.PathLike[str]) -> list[Path]:
+    """Remove the temporaries of ``path`` left by processes that are gone (a SIGKILL).
+
+    Returns:
+        the temporaries removed.
+    """
+    target = Path(path)
+    removed = []
+    for tmp in temporaries(target.parent, glob.escape(target.name)):
+        try:
+            pid = int(tmp.name[len(target.name) + 2 :].split(".")[0])
+            os.kill(pid, 0)  # raises when no such process
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+        except (ValueError, PermissionError):
+            continue  # not ours to judge: another user's process, or not a temporary of ours
     return removed
 
 

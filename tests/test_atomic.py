@@ -93,3 +93,32 @@ def test_temporaries_lists_what_a_killed_writer_left(tmp_path: Path) -> None:
     assert atomic.temporaries(tmp_path, "other.txt") == []
     left.discard()
     assert not left.tmp.exists()
+
+
+def test_discard_pending_removes_every_temporary_not_committed(tmp_path: Path) -> None:
+    done, open_ = AtomicPath(tmp_path / "a.txt"), AtomicPath(tmp_path / "b.txt")
+    done.tmp.write_text("a")
+    done.commit()
+    open_.tmp.write_text("half")
+    assert atomic.discard_pending() == [open_.tmp]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+    assert atomic.discard_pending() == []
+
+
+def test_a_commit_removes_the_temporaries_of_killed_writers_of_its_target(tmp_path: Path) -> None:
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
+    pid = int(dead.stdout)  # a process that has exited
+    stale = tmp_path / f".r.rrd.{pid}.deadbeef.part"
+    stale.write_text("left by a SIGKILL")
+    live = AtomicPath(tmp_path / "r.rrd")  # a writer of this (live) process: kept
+    live.tmp.write_text("in progress")
+    other = tmp_path / ".other.rrd.1.cafe.part"  # another target: not touched
+    other.write_text("x")
+    with AtomicPath(tmp_path / "r.rrd") as tmp:
+        tmp.write_text("new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [".other.rrd.1.cafe.part", live.tmp.name, "r.rrd"]
+    )
+    live.discard()

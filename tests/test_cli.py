@@ -116,3 +116,45 @@ def test_scenes_lists_each_scene_with_a_description(capsys):
     assert main(["scenes"]) == 0
     out = capsys.readouterr().out
     assert "two-patches" in out and "staircase" in out
+
+
+def test_a_run_shows_progress_on_a_terminal_and_not_otherwise(tmp_path):
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    args = [
+        sys.executable,
+        "-m",
+        "fapa.cli",
+        "run",
+        "--plant",
+        "template",
+        "--scene",
+        "stairs",
+        "--adapt",
+        "none",
+        "--no-rrd",
+        "--duration",
+        "15",
+    ]
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=slave)
+    os.close(slave)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the terminal closed with the process
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(master)
+    assert proc.wait(timeout=300) == 0
+    assert b"simulated:" in shown and b"/15.0 [" in shown
+    plain = _run([*args[3:-1], "2"], tmp_path)
+    assert plain.returncode == 0 and plain.stderr == ""
