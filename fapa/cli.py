@@ -117,7 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--sensing",
         default=None,
-        help="full-body sensors: ideal (default: the sensors without noise) | noisy",
+        help="full-body sensors: ideal (the sensors without noise) | noisy (default: as in "
+        "fapa.run.RunConfig)",
     )
     r.add_argument("--seed", type=int, default=None, help="seed of the noisy sensors (default 0)")
     r.add_argument(
@@ -234,9 +235,9 @@ def _run_config(args: argparse.Namespace) -> Any:
         raise InputError("--fapa-solver: no FAPA runs with --adapt none")
     if plant == "template" and (args.sensing is not None or args.seed is not None):
         raise InputError("--sensing/--seed: the template plant has no sensors")
-    sensing = _choice(args.sensing, "ideal", "--sensing")
+    sensing = _choice(args.sensing, RunConfig.sensing, "--sensing")  # default: RunConfig's
     if args.seed is not None and sensing != "noisy":
-        raise InputError("--seed: seeds the sensor noise; only with --sensing noisy")
+        raise InputError("--seed: seeds the sensor noise; only with noisy sensing")
     if args.serve is None and args.web_port != 9090:
         raise InputError("--web-port: only with --serve")
     rrd = None if args.no_rrd else args.rrd

@@ -162,7 +162,7 @@ CASES = [
     ("sensing on the template", None, [*T, "--sensing", "noisy"], "no sensors"),
     ("seed on the template", None, [*T, "--seed", "3"], "no sensors"),
     ("unknown sensing", None, [*TALOS, "--sensing", "bogus"], "available"),
-    ("seed without noise", None, [*TALOS, "--seed", "3"], "--sensing noisy"),
+    ("seed without noise", None, [*TALOS, "--sensing", "ideal", "--seed", "3"], "noisy sensing"),
     (
         "negative seed",
         None,
