@@ -96,6 +96,8 @@ for what it does to the plan, e.g. a block that leaves a footstep off the terrai
 
 def expectation(key: str, value: str | None) -> str:
     """ "refuse" or "any" for ``key = value`` in a file (None: the field removed)."""
+    if key == "rrd" and value in ("true", "false"):
+        return "any"
     if value is None or key not in RANGES:
         return "refuse"
     lo, hi, lo_open, integer = RANGES[key]

@@ -117,14 +117,14 @@ def read_text(path: Path, what: str, error: type[InputError] = InputError) -> st
     Raises:
         error: missing, a folder, unreadable or not UTF-8 (names the file).
     """
-    if path.is_dir():
-        raise error(f"{what} {show(path)} is a folder, not a file")
-    if not path.is_file():
-        raise error(f"{what} {show(path)} does not exist")
     try:
+        if path.is_dir():
+            raise error(f"{what} {show(path)} is a folder, not a file")
+        if not path.is_file():
+            raise error(f"{what} {show(path)} does not exist")
         data = path.read_bytes()
-    except OSError as exc:
-        raise error(f"{what} {show(path)}: cannot read: {exc.strerror}") from exc
+    except OSError as exc:  # a name too long, no permission, ...
+        raise error(f"{what} {show(path)}: cannot read: {exc.strerror or exc}") from exc
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

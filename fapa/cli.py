@@ -402,8 +402,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"fapa: internal error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_INTERNAL
     except OSError as exc:  # a full disk, a folder removed under a run: no traceback
-        where = f" {exc.filename}" if exc.filename else ""
-        print(f"fapa: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"fapa: {exc.strerror or exc}{where}", file=sys.stderr)
         return EXIT_INTERNAL
     except KeyboardInterrupt:
         print("fapa: interrupted", file=sys.stderr)

@@ -138,6 +138,8 @@ def resolve_robot(config: RunConfig) -> RobotParams:
 
 MAX_SEED = 2**32 - 1
 """Largest sensor-noise seed."""
+MIN_DURATION = 0.01
+"""Shortest run: one control tick [s]."""
 
 
 def check_config(config: RunConfig) -> None:
@@ -146,7 +148,7 @@ def check_config(config: RunConfig) -> None:
     Checks the names (plant, robot, adaptation mode and solver, IS-MPC
     backend, sensing), the robot file (for a full-body plant also its
     ``[model]``, ``[sensing]`` and ``[estimator]`` tables), the duration in
-    (0, :data:`fapa.checks.MAX_SIM_TIME`], the seed in [0, :data:`MAX_SEED`],
+    [:data:`MIN_DURATION`, :data:`fapa.checks.MAX_SIM_TIME`], the seed in [0, :data:`MAX_SEED`],
     the live-view URL, and the output paths (writable, distinct from each
     other and from the scene file).
 
@@ -178,7 +180,7 @@ def check_config(config: RunConfig) -> None:
     if config.sensing not in SENSINGS:
         raise InputError(f"unknown sensing {config.sensing!r}; available: {', '.join(SENSINGS)}")
     if config.duration is not None:
-        checks.number(config.duration, "duration", 0.0, checks.MAX_SIM_TIME, lo_open=True)
+        checks.number(config.duration, "duration", MIN_DURATION, checks.MAX_SIM_TIME)
     checks.integer(config.seed, "seed", 0, MAX_SEED)
     robot = resolve_robot(config)
     if config.plant != "template":

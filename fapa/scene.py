@@ -242,7 +242,7 @@ def scene_path(name_or_path: str | Path) -> Path:
     path = Path(text)
     if path.suffix != ".toml" and "/" not in text and "\\" not in text:
         path = scenes_dir() / f"{text}.toml"
-        if not path.is_file():
+        if len(text) > 200 or not path.is_file():
             names = ", ".join(n for n, _ in available_scenes())
             raise SceneError(
                 f"unknown scene {text!r}; available: {names} (or give a path to a .toml file)"

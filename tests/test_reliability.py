@@ -121,6 +121,8 @@ CASES = [
     ("huge duration", None, [*T, "--duration", "1e9", "--rrd", "r.rrd"], "duration"),
     ("nan duration", None, [*T, "--duration", "nan", "--no-rrd"], "duration"),
     ("zero duration", None, [*T, "--duration", "0", "--no-rrd"], "duration"),
+    ("duration under a tick", None, [*T, "--duration", "1e-300", "--no-rrd"], "duration"),
+    ("scene name too long", None, [*T[:4], "s" * 300, *T[5:]], "unknown scene"),
     ("summary is a folder", lambda d: (d / "f").mkdir(), [*T, "--summary", "f"], "is a folder"),
     ("summary under a file", _bytes("x", b"1"), [*T, "--summary", "x/s.json"], "not a folder"),
     ("summary in /proc", None, [*T, "--no-rrd", "--summary", "/proc/fapa/s.json"], "/proc"),

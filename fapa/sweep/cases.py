@@ -205,6 +205,13 @@ def _stop_time(
             f"scene {scene!r}'s plan ({plan.duration:g} s){by}"
         )
     if spec.settle is not None and end + spec.settle < plan.duration:
+        from fapa.run import MIN_DURATION
+
+        if end + spec.settle < MIN_DURATION:
+            raise InputError(
+                f"{spec.name}: {where}: the run would stop at {end + spec.settle:g} s, before "
+                f"one control tick ({MIN_DURATION:g} s){by}; raise settle"
+            )
         return end + spec.settle
     return None
 
