@@ -101,3 +101,33 @@ def test_explicit_footsteps_take_their_height_from_the_terrain(tmp_path, templat
     )
     _, plan = load_scene(_write(tmp_path, text)).build(template)
     assert [f.z for f in plan.steps] == [0.1] * 4
+
+
+LONG_WALK = """
+[[blocks]]
+x = 150.0
+y = 0.0
+lx = 302.0
+ly = 3.0
+z = 0.0
+
+[plan]
+generator = "walk"
+waypoints = [[0.0, 0.0], [300.0, 0.0]]
+step_length = 0.25
+step_width = 0.2
+t_ds = 0.4
+t_ss = 0.6
+"""
+
+
+def test_a_plan_over_max_footsteps_is_refused_before_it_is_built_unless_the_scene_allows_it(
+    tmp_path, template
+):
+    path = tmp_path / "long.toml"
+    path.write_text(LONG_WALK)
+    with pytest.raises(SceneError, match="1203 footsteps.*set max_footsteps = 1203"):
+        load_scene(path).build(template)
+    path.write_text(LONG_WALK + "max_footsteps = 1203\n")
+    _, plan = load_scene(path).build(template)
+    assert len(plan.steps) == 1203

@@ -36,3 +36,28 @@ def test_a_bad_spec_exits_2_naming_the_field_before_anything_runs(tmp_path, caps
     err = capsys.readouterr().err
     assert message in err, err
     assert not out.exists()
+
+
+def test_a_sweep_over_max_runs_is_refused_with_its_cost_unless_the_spec_allows_it():
+    import pytest
+
+    from fapa.errors import InputError
+    from fapa.sweep import parse_spec
+
+    data = {"scenes": ["empty"], "directions": 360, "times": [4.5], "magnitudes": list(range(100))}
+    with pytest.raises(InputError, match=r"up to 36000 runs .* set max_runs = 36000 .*CPU-hours"):
+        parse_spec(data)
+    assert len(parse_spec({**data, "max_runs": 36000}).directions) == 360
+
+
+def test_a_bisection_is_bounded_to_30_halvings():
+    import pytest
+
+    from fapa.errors import InputError
+    from fapa.sweep import parse_spec
+
+    base = {"scenes": ["empty"], "directions": 1, "times": [4.5]}
+    ok = parse_spec({**base, "bisection": {"lo": 0.0, "hi": 1024.0, "tol": 1024.0 / 2**30}})
+    assert ok.bisection is not None and ok.bisection.max_runs == 32
+    with pytest.raises(InputError, match="bisection.tol: must be >="):
+        parse_spec({**base, "bisection": {"lo": 0.0, "hi": 1024.0, "tol": 0.99 * 1024.0 / 2**30}})
