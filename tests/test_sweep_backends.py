@@ -22,7 +22,8 @@ def test_a_sweep_runs_on_a_dask_cluster_on_loopback(tmp_path):
         host="127.0.0.1",
         protocol="tcp",
         scheduler_port=0,
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",
+        worker_dashboard_address="127.0.0.1:0",
     ) as cluster:
         result = run_sweep(
             parse_spec(SPEC),
