@@ -314,7 +314,7 @@ CASES = [
         ["sweep", "spec.toml", "--out", "o", "--scheduler", "tcp://127.0.0.1:1"],
         "cannot connect",
     ),
-    ("plot: not a sweep folder", lambda d: (d / "o").mkdir(), ["plot", "o"], "o"),
+    ("plot: not a sweep folder", lambda d: (d / "o").mkdir(), ["plot", "o"], "no sweep results"),
 ]
 
 
