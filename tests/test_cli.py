@@ -131,14 +131,14 @@ def test_a_run_shows_progress_on_a_terminal_and_not_otherwise(tmp_path):
         "fapa.cli",
         "run",
         "--plant",
-        "template",
+        "talos",  # a run long enough in wall time for the bar's 1 s delay
         "--scene",
-        "stairs",
+        "empty",
         "--adapt",
         "none",
         "--no-rrd",
         "--duration",
-        "15",
+        "5",
     ]
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
@@ -155,6 +155,6 @@ def test_a_run_shows_progress_on_a_terminal_and_not_otherwise(tmp_path):
         shown += chunk
     os.close(master)
     assert proc.wait(timeout=300) == 0
-    assert b"simulated:" in shown and b"/15.0 [" in shown
+    assert b"simulated:" in shown and b"/5.0 [" in shown
     plain = _run([*args[3:-1], "2"], tmp_path)
     assert plain.returncode == 0 and plain.stderr == ""
