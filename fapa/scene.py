@@ -40,7 +40,7 @@ from typing import Any
 
 from fapa import checks
 from fapa.checks import WORLD_EXTENT
-from fapa.errors import FapaError, SceneError
+from fapa.errors import FapaError, InputError, SceneError
 from fapa.plan import Footstep, Plan, validate_plan, walk_plan
 from fapa.planner import snap_walk
 from fapa.planner.replan import Replanner
@@ -258,6 +258,9 @@ def scene_path(name_or_path: str | Path) -> Path:
     text = str(name_or_path)
     if not text.strip():
         raise SceneError("empty scene name; give a shipped scene or a path to a .toml file")
+    world = generated_world(text)
+    if world is not None:  # drawn in memory: no file
+        return Path(f"{world[0]}-{world[1]}.toml")
     path = Path(text)
     if path.suffix != ".toml" and "/" not in text and "\\" not in text:
         path = scenes_dir() / f"{text}.toml"
@@ -269,15 +272,47 @@ def scene_path(name_or_path: str | Path) -> Path:
     return path
 
 
+WORLD_PREFIX = "world:"
+"""A scene named ``world:KIND:SEED`` is the generated world of that kind and seed."""
+
+
+def generated_world(name: str) -> tuple[str, int] | None:
+    """(kind, seed) of a ``world:KIND:SEED`` scene name, else None.
+
+    Raises:
+        SceneError: a ``world:`` name that is not ``world:KIND:SEED``.
+    """
+    if not name.startswith(WORLD_PREFIX):
+        return None
+    kind, _, seed = name[len(WORLD_PREFIX) :].partition(":")
+    if not kind or not seed.isdigit():
+        raise SceneError(f"scene {name!r}: a generated world is named world:KIND:SEED")
+    return kind, int(seed)
+
+
 def load_scene(name_or_path: str | Path) -> Scene:
-    """Load a shipped scene by name, or a scene file by path.
+    """Load a shipped scene by name, a scene file by path, or a generated world.
+
+    ``world:KIND:SEED`` is drawn by :func:`fapa.worlds.generate` (the same
+    world ``fapa world KIND --seed SEED`` writes), in memory.
 
     Raises:
         SceneError: unknown name (lists the shipped scenes), unreadable file, or
             a malformed field (names the file and the field).
     """
-    path = scene_path(name_or_path)
-    data, _ = checks.read_toml(path, "scene file", SceneError)
+    world = generated_world(str(name_or_path))
+    if world is not None:
+        from fapa.worlds import generate
+
+        try:
+            text = generate(world[0], world[1]).to_toml()
+        except InputError as exc:
+            raise SceneError(f"scene {name_or_path!r}: {exc}") from exc
+        path = Path(f"{world[0]}-{world[1]}.toml")
+        data = checks.tomllib.loads(text)
+    else:
+        path = scene_path(name_or_path)
+        data, _ = checks.read_toml(path, "scene file", SceneError)
     checks.known_fields(data, _TOP_FIELDS, path.name, SceneError)
     raw_blocks = data.get("blocks")
     if not isinstance(raw_blocks, list) or not 1 <= len(raw_blocks) <= MAX_BLOCKS:

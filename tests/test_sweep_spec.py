@@ -4,6 +4,8 @@ import pytest
 from sweeps import SMALL, spec_file
 
 from fapa.cli import main
+from fapa.errors import InputError
+from fapa.sweep import parse_spec
 
 
 @pytest.mark.parametrize(
@@ -61,3 +63,37 @@ def test_a_bisection_is_bounded_to_30_halvings():
     assert ok.bisection is not None and ok.bisection.max_runs == 32
     with pytest.raises(InputError, match="bisection.tol: must be >="):
         parse_spec({**base, "bisection": {"lo": 0.0, "hi": 1024.0, "tol": 0.99 * 1024.0 / 2**30}})
+
+
+def test_worlds_expand_into_generated_world_scenes():
+    spec = parse_spec(
+        {
+            "worlds": [
+                {"kind": "stairs-up", "seeds": [3, 5]},
+                {"kind": "stepping-stones", "count": 2},
+            ],
+            "directions": 2,
+            "times": [4.5],
+            "magnitudes": [1.0],
+        }
+    )
+    assert spec.scenes == (
+        "world:stairs-up:3",
+        "world:stairs-up:5",
+        "world:stepping-stones:0",
+        "world:stepping-stones:1",
+    )
+
+
+@pytest.mark.parametrize(
+    ("worlds", "match"),
+    [
+        ({"kind": "nope", "count": 1}, "unknown 'nope'"),
+        ({"kind": "stairs-up"}, "seeds = \\[...\\] or count = N"),
+        ({"kind": "stairs-up", "count": 0}, "count"),
+        ({"kind": "stairs-up", "seeds": [-1]}, "seeds"),
+    ],
+)
+def test_bad_worlds_are_refused(worlds, match):
+    with pytest.raises(InputError, match=match):
+        parse_spec({"worlds": worlds, "directions": 2, "times": [4.5], "magnitudes": [1.0]})

@@ -108,3 +108,25 @@ def test_world_with_a_gap_wider_than_any_step_is_refused(tmp_path: Path, capsys)
     code = main(["run", "--scene", str(out), "--plant", "template", "--no-rrd", "--no-push"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("fapa: error: planner:") and err.count("\n") == 0
+
+
+def test_a_world_scene_name_draws_the_same_world_as_the_file(tmp_path):
+    from fapa.robot import load_robot
+    from fapa.scene import load_scene
+
+    path = write_scene(generate("stairs-up", 4), tmp_path / "w.toml")
+    robot = load_robot("template")
+    _, from_file = load_scene(str(path)).build(robot)
+    _, by_name = load_scene("world:stairs-up:4").build(robot)
+    assert from_file.steps == by_name.steps
+
+
+@pytest.mark.parametrize(
+    ("name", "match"), [("world:nope:1", "unknown world kind"), ("world:stairs-up:x", "KIND:SEED")]
+)
+def test_a_bad_world_scene_name_is_refused(name, match):
+    from fapa.errors import SceneError
+    from fapa.scene import load_scene
+
+    with pytest.raises(SceneError, match=match):
+        load_scene(name)

@@ -173,9 +173,38 @@ def summary_markdown(
     groups: dict[tuple[str, str, str], list[CaseResult]] = {}
     for c in results:
         groups.setdefault((c.scene, c.plant, push_label(c)), []).append(c)
+    lines += _world_kinds(results)
     for (scene, plant, label), cs in groups.items():
         lines += [f"## {scene}, {plant}, push at {label}", "", *_table(cs), ""]
     return "\n".join(lines)
+
+
+def _world_kinds(results: Sequence[CaseResult]) -> list[str]:
+    """Tolerated push per generated-world kind (scenes ``world:KIND:SEED``) and mode."""
+    by: dict[tuple[str, str], dict[str, list[float]]] = {}
+    worlds: dict[tuple[str, str], set[str]] = {}
+    for c in results:
+        if not c.scene.startswith("world:"):
+            continue
+        key = (c.scene.split(":")[1], c.plant)
+        by.setdefault(key, {}).setdefault(c.adapt, []).append(c.tolerated or 0.0)
+        worlds.setdefault(key, set()).add(c.scene)
+    if not by:
+        return []
+    modes = list(dict.fromkeys(m for per in by.values() for m in per))
+    lines = [
+        "## Per world kind",
+        "",
+        "Tolerated push [m/s²] over every world of a kind and every direction: mean / min.",
+        "",
+        "| kind | plant | worlds | " + " | ".join(modes) + " |",
+        "| --- | --- | ---: | " + " | ".join("---:" for _ in modes) + " |",
+    ]
+    for (kind, plant), per in by.items():
+        cells = [f"{np.mean(per[m]):.2f} / {np.min(per[m]):.2f}" if m in per else "" for m in modes]
+        n = len(worlds[(kind, plant)])
+        lines.append(f"| {kind} | {plant} | {n} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def _table(cs: Sequence[CaseResult]) -> list[str]:

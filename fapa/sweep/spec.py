@@ -44,6 +44,7 @@ _FIELDS = frozenset(
     {
         "description",
         "scenes",
+        "worlds",
         "plants",
         "adapt",
         "robot",
@@ -228,9 +229,44 @@ def _check_fields(data: Mapping[str, Any], name: str) -> None:
             f"{name}: unknown field(s) {', '.join(map(repr, unknown))}; "
             f"valid fields: {', '.join(sorted(_FIELDS))}"
         )
-    for key in ("scenes", "directions"):
-        if key not in data:
-            raise InputError(f"{name}: {key}: missing (required)")
+    if "scenes" not in data and "worlds" not in data:
+        raise InputError(f"{name}: scenes or worlds: missing (one is required)")
+    if "directions" not in data:
+        raise InputError(f"{name}: directions: missing (required)")
+
+
+MAX_WORLD_SEEDS = 1000
+"""Most seeds of one world kind in a spec."""
+
+
+def _worlds(raw: object, name: str) -> tuple[str, ...]:
+    """Scene names ``world:KIND:SEED`` of ``worlds = [{ kind, seeds | count }, ...]``."""
+    tables = [raw] if isinstance(raw, dict) else _list(raw, f"{name}: worlds", "world tables")
+    out: list[str] = []
+    for i, t in enumerate(tables):
+        where = f"{name}: worlds[{i}]"
+        if not isinstance(t, dict) or set(t) - {"kind", "seeds", "count"} or "kind" not in t:
+            raise InputError(f"{where}: expected {{ kind = NAME, seeds = [...] or count = N }}")
+        from fapa.worlds import KINDS
+
+        if t["kind"] not in KINDS:
+            raise InputError(f"{where}.kind: unknown {t['kind']!r}; kinds: {', '.join(KINDS)}")
+        if ("seeds" in t) == ("count" in t):
+            raise InputError(f"{where}: give seeds = [...] or count = N, not both")
+        seeds = t["seeds"] if "seeds" in t else list(range(_count(t["count"], where)))
+        if not isinstance(seeds, list) or not 1 <= len(seeds) <= MAX_WORLD_SEEDS:
+            raise InputError(f"{where}.seeds: expected 1 to {MAX_WORLD_SEEDS} seeds")
+        for seed in seeds:
+            if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+                raise InputError(f"{where}.seeds: expected integers in [0, 2^32), got {seed!r}")
+            out.append(f"world:{t['kind']}:{seed}")
+    return tuple(out)
+
+
+def _count(raw: object, where: str) -> int:
+    if isinstance(raw, bool) or not isinstance(raw, int) or not 1 <= raw <= MAX_WORLD_SEEDS:
+        raise InputError(f"{where}.count: expected an integer in [1, {MAX_WORLD_SEEDS}]")
+    return raw
 
 
 def _push_times(
@@ -344,6 +380,8 @@ def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") ->
     """
     _check_fields(data, name)
     scenes = _strings(data, "scenes", name, ())
+    if "worlds" in data:
+        scenes = (*scenes, *_worlds(data["worlds"], name))
     plants = _strings(data, "plants", name, ("template",))
     adapt = _strings(data, "adapt", name, ("none",))
     directions = _directions(data["directions"], name)
