@@ -32,7 +32,7 @@ from scipy.linalg.lapack import dptsv
 from fapa.errors import InputError
 from fapa.model import lip_flow
 from fapa.plan import Plan, rotation
-from fapa.robot import GRAVITY, RobotParams
+from fapa.robot import GRAVITY, PAPER_ZMP_BOX, RobotParams
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +59,7 @@ class MpcParams:
     control_horizon: float = 2.0
     preview_horizon: float = 4.0
     beta: float = 100.0
-    box: tuple[float, float, float] = (0.035, 0.035, 0.035)
+    box: tuple[float, float, float] = PAPER_ZMP_BOX
     eps_abs: float = 1e-7
     max_iter: int = 200
 
@@ -80,8 +80,8 @@ class MpcParams:
 
     @classmethod
     def for_robot(cls, robot: RobotParams, **overrides: object) -> MpcParams:
-        """The paper's parameters with η taken from the robot's CoM height."""
-        return cls(eta=robot.eta, **overrides)  # type: ignore[arg-type]
+        """The paper's parameters with η from the robot's CoM height and its moving box."""
+        return cls(**{"eta": robot.eta, "box": robot.zmp_box, **overrides})  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

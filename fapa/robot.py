@@ -27,6 +27,8 @@ else:  # pragma: no cover
 
 GRAVITY = 9.81
 """Magnitude of the gravity acceleration [m/s²]."""
+PAPER_ZMP_BOX = (0.035, 0.035, 0.035)
+"""The paper's moving-box size (d_x, d_y, d_z) [m]."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,9 @@ class RobotParams:
         bounds: height, yaw and timing bounds.
         swing_height: apex height of the swing foot above the higher end point [m].
         mass: total mass [kg] (1 for the template: pushes are accelerations).
+        zmp_box: size (d_x, d_y, d_z) [m] of IS-MPC's moving box, the region of the
+            ZMP around the support foot's centre (``[gait] zmp_box``, optional; the
+            paper's 0.035 m on each axis by default).
         extra: the rest of ``robot.toml`` (model build inputs of full-body robots).
     """
 
@@ -82,6 +87,7 @@ class RobotParams:
     bounds: GaitBounds = field(default_factory=GaitBounds)
     swing_height: float = 0.05
     mass: float = 1.0
+    zmp_box: tuple[float, float, float] = PAPER_ZMP_BOX
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -125,6 +131,19 @@ def _get(table: dict[str, Any], key: str, where: str) -> Any:
     return table[key]
 
 
+def _zmp_box(raw: Any, foot: tuple[float, float], where: str) -> tuple[float, float, float]:
+    """Three sizes > 0 [m], the horizontal ones within the sole (length, width)."""
+    try:
+        box = tuple(float(v) for v in raw)
+    except (TypeError, ValueError) as exc:
+        raise RobotError(f"{where} zmp_box: expected [d_x, d_y, d_z] in m, got {raw!r}") from exc
+    if len(box) != 3 or not all(math.isfinite(v) and v > 0.0 for v in box):
+        raise RobotError(f"{where} zmp_box: expected 3 finite sizes > 0 [m], got {raw!r}")
+    if box[0] > foot[0] or box[1] > foot[1]:
+        raise RobotError(f"{where} zmp_box: {box[:2]} does not fit in the sole {foot} [m]")
+    return (box[0], box[1], box[2])
+
+
 def load_robot(name: str) -> RobotParams:
     """Load the gait parameters of a shipped robot.
 
@@ -153,16 +172,20 @@ def load_robot(name: str) -> RobotParams:
         bounds = GaitBounds(**bounds_tab)
     except TypeError as exc:
         raise RobotError(f"{where} [gait.bounds]: {exc}") from exc
+    length = float(_get(foot, "length", where + " [foot]"))
+    width = float(_get(foot, "width", where + " [foot]"))
+    zmp_box = _zmp_box(gait.get("zmp_box", PAPER_ZMP_BOX), (length, width), where + " [gait]")
     rest = {k: v for k, v in data.items() if k not in ("name", "description", "gait", "foot")}
     return RobotParams(
         name=name,
         description=str(data.get("description", "")),
         com_height=float(_get(gait, "com_height", where + " [gait]")),
-        foot_length=float(_get(foot, "length", where + " [foot]")),
-        foot_width=float(_get(foot, "width", where + " [foot]")),
+        foot_length=length,
+        foot_width=width,
         kinematic_region=region,
         bounds=bounds,
         swing_height=float(gait.get("swing_height", 0.05)),
         mass=float(data.get("mass", 1.0)),
+        zmp_box=zmp_box,
         extra=rest,
     )

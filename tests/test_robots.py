@@ -3,6 +3,7 @@ closed-loop walk on every full-body robot (a new robot folder is tested by addin
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import mujoco
@@ -25,6 +26,9 @@ FULL_BODY = [name for name in available_robots() if "model" in load_robot(name).
 LANDING_XY = 0.01  # [m] measured sole centre vs the planned footstep, horizontally
 LANDING_Z = 0.005  # [m] vertically
 LANDING_YAW = 0.02  # [rad]
+STAND_SAG = 5e-4  # [m] CoM sag after the plant's settling stand (≈ 0.1 mm measured)
+STAND_BIAS = 2e-3  # [m] CoM estimate's bias with noisy sensors (≈ 1 mm measured)
+STAND_SWAY = 0.01  # [m/s] RMS horizontal CoM velocity of the true CoM standing still
 
 
 def test_the_full_body_robots_include_talos_and_g1():
@@ -106,21 +110,35 @@ def test_g1_pinocchio_model_has_the_sole_frames(g1, g1_model):
         assert np.allclose(frame.translation, data.xpos[g1_model.body(name).id], atol=1e-9)
 
 
-def test_g1_stands_two_seconds_without_mujoco_warnings(g1):
+@pytest.mark.parametrize("sensing", ["ideal", "noisy"])
+def test_g1_stands_two_seconds_without_mujoco_warnings(g1, sensing):
+    """G1 stands from its sensors; the simulation's truth judges it.
+
+    The plant stands ``settle_time`` under the controller before t = 0, so the
+    robot is no longer exactly where it was placed: the soft sole contacts and
+    the servos under the load let the CoM sag (≈ 0.1 mm measured), and with
+    noisy sensors the controller holds the *estimated* CoM, which carries the
+    biases of the encoders, the IMU and the localization (≈ 1 mm measured).
+    """
     left = SoleReference(np.array([0.0, 0.1, 0.0]))
     right = SoleReference(np.array([0.0, -0.1, 0.0]))
-    plant = FullBodyPlant(g1, left, right)
-    com0, _ = plant.measured_com()
-    assert com0[2] == pytest.approx(g1.com_height, abs=1e-4)
-    ref = WholeBodyReference(com=com0, com_velocity=np.zeros(3), left=left, right=right)
+    plant = FullBodyPlant(g1, left, right, sensing=sensing)
+    com0, _ = plant.true_com()
+    bias = STAND_BIAS if sensing == "noisy" else 0.0
+    assert com0[2] == pytest.approx(g1.com_height, abs=STAND_SAG + bias)
+    ref = WholeBodyReference(
+        com=plant.measured_com()[0], com_velocity=np.zeros(3), left=left, right=right
+    )
+    sway = []
     for _ in range(200):
         plant.step(ref, 0.01)
+        sway.append(np.linalg.norm(plant.true_com()[1][:2]))
     assert plant.time == pytest.approx(2.0)
     assert plant.mujoco_warnings == []
     assert plant.fall_reason() is None
-    com, vel = plant.measured_com()
+    com, _ = plant.true_com()
     assert np.linalg.norm(com - com0) < 0.002
-    assert np.linalg.norm(vel) < 0.01
+    assert math.sqrt(np.mean(np.square(sway))) < STAND_SWAY
     cl, cr = plant.contact_forces()
     assert cl.force[2] + cr.force[2] == pytest.approx(g1.mass * GRAVITY, rel=0.05)
 

@@ -1,11 +1,15 @@
 """Walk a full-body robot over the shipped scenes × adaptation modes (no push) and print the figures.
 
     python experiments/robots/walk.py g1 [--scenes empty two-patches] [--modes none f-fapa]
+        [--sensing noisy|ideal] [--seed 0]
 
-Per run: the outcome, the footsteps taken, the landing error (measured sole
-centre vs the executed plan's footstep, at the middle of the double support
-after each landing: horizontal max / mean, vertical max), the largest CoM
-tracking error of the whole-body controller and the real-time factor. A scene
+Per run: the outcome, the footsteps taken (touchdowns sensed / planned), the
+infeasible IS-MPC ticks (the least-violation solution was used), the landing
+error (measured sole centre vs the executed plan's footstep, at the middle of
+the double support after each landing: horizontal max / mean, vertical max),
+the largest CoM tracking error of the whole-body controller, the 95th
+percentile of the estimate's capture-point error against the simulation's
+truth and the real-time factor. A scene
 whose plan the robot's gait bounds refuse is reported with the refusal.
 Timings depend on the machine and its load.
 """
@@ -13,12 +17,14 @@ Timings depend on the machine and its load.
 from __future__ import annotations
 
 import argparse
+from typing import get_args
 
 import numpy as np
 
 from fapa.errors import FapaError
 from fapa.run import RunConfig, RunResult, run
 from fapa.scene import available_scenes
+from fapa.sim.sensors import Sensing
 
 MODES = ("none", "f-fapa", "v-fapa")
 
@@ -40,11 +46,12 @@ def landing_errors(res: RunResult) -> np.ndarray:
     return np.array(out).reshape(-1, 2)
 
 
-def row(robot: str, scene: str, mode: str) -> str:
+def row(robot: str, scene: str, mode: str, sensing: Sensing = "noisy", seed: int = 0) -> str:
+    config = RunConfig(scene=scene, plant=robot, adapt=mode, sensing=sensing, seed=seed)
     try:
-        res = run(RunConfig(scene=scene, plant=robot, adapt=mode), keep_ticks=True)
+        res = run(config, keep_ticks=True)
     except FapaError as exc:
-        return f"| {scene} | {mode} | refused: {exc} | | | | |"
+        return f"| {scene} | {mode} | refused: {exc} | | | | | | |"
     s = res.summary
     err = landing_errors(res)
     com = max(t.tracking_error.get("com", 0.0) for t in res.ticks)
@@ -54,9 +61,11 @@ def row(robot: str, scene: str, mode: str) -> str:
         else "-"
     )
     outcome = s["outcome"] + (f" ({s['reason']})" if s["reason"] else "")
+    capture = 1e3 * s["estimation"]["capture_point_m"]["p95"]
     return (
-        f"| {scene} | {mode} | {outcome} | {s['steps_taken']}/{s['steps_planned']} | {land} | "
-        f"{1e3 * com:.1f} | {s['real_time_factor']} |"
+        f"| {scene} | {mode} | {outcome} | {s['steps_taken']}/{s['steps_planned']} | "
+        f"{s['mpc']['infeasible']} | {land} | {1e3 * com:.1f} | {capture:.1f} | "
+        f"{s['real_time_factor']} |"
     )
 
 
@@ -65,15 +74,18 @@ def main() -> None:
     ap.add_argument("robot", help="a full-body robot of robots/")
     ap.add_argument("--scenes", nargs="+", default=[name for name, _ in available_scenes()])
     ap.add_argument("--modes", nargs="+", default=list(MODES))
+    ap.add_argument("--sensing", choices=get_args(Sensing), default="noisy")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     args = ap.parse_args()
     print(
-        "| scene | adapt | outcome | steps | landing error xy max / mean, z max [mm] | "
-        "CoM tracking max [mm] | RTF |"
+        "| scene | adapt | outcome | steps | infeasible ticks | "
+        "landing error xy max / mean, z max [mm] | CoM tracking max [mm] | "
+        "capture-point error p95 [mm] | RTF |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for scene in args.scenes:
         for mode in args.modes:
-            print(row(args.robot, scene, mode), flush=True)
+            print(row(args.robot, scene, mode, args.sensing, args.seed), flush=True)
 
 
 if __name__ == "__main__":
