@@ -154,6 +154,22 @@ def test_robot_toml_controller_table_sets_the_whole_body_gains(g1):
         robot_gains(bad)
 
 
+def test_the_moving_box_is_the_robots_own_and_the_papers_by_default(g1, tmp_path, monkeypatch):
+    from fapa.mpc import MpcParams
+    from fapa.robot import PAPER_ZMP_BOX
+
+    assert MpcParams.for_robot(g1).box == g1.zmp_box == (0.07, 0.035, 0.035)
+    for name in ("talos", "template"):  # no [gait] zmp_box: the paper's
+        assert MpcParams.for_robot(load_robot(name)).box == PAPER_ZMP_BOX == MpcParams().box
+    text = (g1.folder / "robot.toml").read_text()
+    monkeypatch.setattr("fapa.robot.robots_dir", lambda: tmp_path)
+    (tmp_path / "wide").mkdir()
+    wide = text.replace("zmp_box = [0.07, 0.035, 0.035]", "zmp_box = [0.07, 0.06, 0.035]")
+    (tmp_path / "wide" / "robot.toml").write_text(wide)
+    with pytest.raises(RobotError, match=r"zmp_box: .* does not fit in the sole"):
+        load_robot("wide")
+
+
 def test_a_malformed_sole_links_table_is_rejected(g1):
     model = {**g1.extra["model"], "sole_links": {"left_parent": "x", "offset": [0.0, 0.0]}}
     with pytest.raises(RobotError, match="sole_links"):
