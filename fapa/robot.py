@@ -22,6 +22,8 @@ from fapa.resources import robots_dir
 
 GRAVITY = 9.81
 """Magnitude of the gravity acceleration [m/s²]."""
+PAPER_ZMP_BOX = (0.035, 0.035, 0.035)
+"""The paper's moving-box size (d_x, d_y, d_z) [m]."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,9 @@ class RobotParams:
         bounds: height, yaw and timing bounds.
         swing_height: apex height of the swing foot above the higher end point [m].
         mass: total mass [kg] (1 for the template: pushes are accelerations).
+        zmp_box: size (d_x, d_y, d_z) [m] of IS-MPC's moving box, the region of the
+            ZMP around the support foot's centre (``[gait] zmp_box``, optional; the
+            paper's 0.035 m on each axis by default).
         extra: the rest of ``robot.toml`` (model build inputs of full-body robots).
     """
 
@@ -77,6 +82,7 @@ class RobotParams:
     bounds: GaitBounds = field(default_factory=GaitBounds)
     swing_height: float = 0.05
     mass: float = 1.0
+    zmp_box: tuple[float, float, float] = PAPER_ZMP_BOX
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -219,6 +225,19 @@ def _bounds(gait: dict[str, Any], where: str) -> GaitBounds:
     return b
 
 
+def _zmp_box(raw: Any, foot: tuple[float, float], where: str) -> tuple[float, float, float]:
+    """Three sizes > 0 [m], the horizontal ones within the sole (length, width)."""
+    try:
+        box = tuple(float(v) for v in raw)
+    except (TypeError, ValueError) as exc:
+        raise RobotError(f"{where} zmp_box: expected [d_x, d_y, d_z] in m, got {raw!r}") from exc
+    if len(box) != 3 or not all(math.isfinite(v) and v > 0.0 for v in box):
+        raise RobotError(f"{where} zmp_box: expected 3 finite sizes > 0 [m], got {raw!r}")
+    if box[0] > foot[0] or box[1] > foot[1]:
+        raise RobotError(f"{where} zmp_box: {box[:2]} does not fit in the sole {foot} [m]")
+    return (box[0], box[1], box[2])
+
+
 def load_robot(name: str) -> RobotParams:
     """Load the gait parameters of a shipped robot.
 
@@ -240,7 +259,7 @@ def load_robot(name: str) -> RobotParams:
     data, _ = checks.read_toml(path, "robot file", RobotError)
     checks.known_fields(data, _TOP_FIELDS, where, RobotError)
     gait = _section(
-        data, "gait", where, {"com_height", "swing_height", "kinematic_region", "bounds"}
+        data, "gait", where, {"com_height", "swing_height", "kinematic_region", "bounds", "zmp_box"}
     )
     foot = _section(data, "foot", where, {"length", "width"})
     for key in ("controller", "estimator", "stabilizer", "sensing", "model"):
@@ -252,15 +271,18 @@ def load_robot(name: str) -> RobotParams:
     if "kinematic_region" not in gait:
         raise RobotError(f"{where} [gait]: missing field 'kinematic_region'")
     rest = {k: v for k, v in data.items() if k not in ("name", "description", "gait", "foot")}
+    length = _num(foot, "length", f"{where} [foot]")
+    width = _num(foot, "width", f"{where} [foot]")
     return RobotParams(
         name=name,
         description=description,
         com_height=_num(gait, "com_height", f"{where} [gait]"),
-        foot_length=_num(foot, "length", f"{where} [foot]"),
-        foot_width=_num(foot, "width", f"{where} [foot]"),
+        foot_length=length,
+        foot_width=width,
         kinematic_region=_region(gait["kinematic_region"], f"{where} [gait] kinematic_region"),
         bounds=_bounds(gait, where),
         swing_height=_num(gait, "swing_height", f"{where} [gait]", 0.05),
         mass=_num(data, "mass", where, 1.0),
+        zmp_box=_zmp_box(gait.get("zmp_box", PAPER_ZMP_BOX), (length, width), f"{where} [gait]"),
         extra=rest,
     )
