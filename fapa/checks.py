@@ -50,9 +50,9 @@ def number(
     Raises:
         error: not a number, not finite, or outside the range (names ``where``).
     """
-    if not is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
+    if not is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]  # is_number checked
         raise error(f"{where}: expected a finite number, got {value!r}")
-    x = float(value)  # type: ignore[arg-type]
+    x = float(value)  # type: ignore[arg-type]  # is_number checked above
     below = lo is not None and (x <= lo if lo_open else x < lo)
     if below or (hi is not None and x > hi):
         raise error(f"{where}: must be in {_range(lo, hi, lo_open)}, got {x:g}")

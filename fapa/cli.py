@@ -38,7 +38,7 @@ that choose a run (``--scene``, ``--plant``, ``--robot``, ``--adapt``,
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> None:  # type: ignore[override]  # NoReturn in typeshed: it exits 2
         self.print_usage(sys.stderr)
         if message.endswith("expected one argument"):
             message += " (write a value that starts with '-' as OPTION=VALUE)"
@@ -276,7 +276,7 @@ def _run_config(args: argparse.Namespace) -> Any:
         robot=None if args.robot is None else _choice(args.robot, "", "--robot"),
         adapt=adapt,
         fapa_solver=_choice(args.fapa_solver, "default", "--fapa-solver"),
-        pushes=pushes,  # type: ignore[arg-type]
+        pushes=pushes,  # type: ignore[arg-type]  # argparse's type=_push yields Push objects
         duration=args.duration,
         rrd=rrd,
         summary=args.summary,

@@ -238,7 +238,7 @@ class Plan:
     def with_step(self, j: int, **changes: float) -> Plan:
         """A copy with footstep j's fields changed (e.g. ``x=0.3``)."""
         steps = list(self.steps)
-        steps[j] = replace(steps[j], **changes)  # type: ignore[arg-type]
+        steps[j] = replace(steps[j], **changes)  # type: ignore[arg-type]  # float fields only
         return Plan(tuple(steps), self.t_init)
 
 

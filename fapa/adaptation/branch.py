@@ -143,7 +143,7 @@ class _Search:
 class VFapaBranch(VFapa):
     """V-FAPA by best-first branch and bound with convex relaxations, within a deadline."""
 
-    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]  # VFapa's signature
         super().__init__(*args, **kwargs)
         self.reach = Reach(self.geometry)
         self.relaxation = Relaxation(self.geometry)

@@ -28,7 +28,7 @@ def _dask_plugin() -> Any:
     """
     from distributed.diagnostics.plugin import WorkerPlugin
 
-    class SweepServers(WorkerPlugin):  # type: ignore[misc]
+    class SweepServers(WorkerPlugin):  # type: ignore[misc]  # distributed ships no type hints
         idempotent = False
 
         def setup(self, worker: Any) -> None:
@@ -45,7 +45,7 @@ def _dask_execute(task: Task) -> dict[str, Any]:
     from distributed import get_worker
 
     plugin: Any = get_worker().plugins[_PLUGIN_NAME]
-    return plugin.pool.execute(task)  # type: ignore[no-any-return]
+    return plugin.pool.execute(task)  # type: ignore[no-any-return]  # the plugin is untyped (Any)
 
 
 @contextlib.contextmanager

@@ -408,7 +408,7 @@ def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") ->
     if not isinstance(rrd, bool):
         raise InputError(f"{name}: rrd: expected true or false, got {rrd!r}")
     n_times = len(times if times is not None else phases or ())
-    per_case = len(magnitudes) if magnitudes is not None else bisection.max_runs  # type: ignore[union-attr]
+    per_case = len(magnitudes) if magnitudes is not None else bisection.max_runs  # type: ignore[union-attr]  # _magnitudes gives one of the two
     _check_runs(
         data,
         name,
