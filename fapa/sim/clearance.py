@@ -33,18 +33,19 @@ class ClearanceOptions:
 def _overlap(
     c1: np.ndarray, h1: np.ndarray, yaw1: float, c2: np.ndarray, h2: np.ndarray, yaw2: float
 ) -> bool:
-    """Whether two rectangles (centre (2,), half sizes (2,), yaw) overlap (separating axes)."""
-    axes = []
-    for yaw in (yaw1, yaw2):
-        c, s = math.cos(yaw), math.sin(yaw)
-        axes.append(np.array([[c, s], [-s, c]]))  # rows: the rectangle's x and y axes
-    d = c2 - c1
-    for k in range(2):
-        for axis in axes[k]:
-            r1 = abs(axes[0][0] @ axis) * h1[0] + abs(axes[0][1] @ axis) * h1[1]
-            r2 = abs(axes[1][0] @ axis) * h2[0] + abs(axes[1][1] @ axis) * h2[1]
-            if abs(d @ axis) > r1 + r2:
-                return False
+    """Whether two rectangles (centre (2,), half sizes (2,), yaw) overlap (separating axes).
+
+    Scalar arithmetic: this runs a few times per tick on every nearby block.
+    """
+    ca, sa, cb, sb = math.cos(yaw1), math.sin(yaw1), math.cos(yaw2), math.sin(yaw2)
+    axes = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb))  # the x and y axes of both
+    dx, dy = float(c2[0] - c1[0]), float(c2[1] - c1[1])
+    a1, b1, a2, b2 = float(h1[0]), float(h1[1]), float(h2[0]), float(h2[1])
+    for ux, uy in axes:
+        r1 = abs(ca * ux + sa * uy) * a1 + abs(-sa * ux + ca * uy) * b1
+        r2 = abs(cb * ux + sb * uy) * a2 + abs(-sb * ux + cb * uy) * b2
+        if abs(dx * ux + dy * uy) > r1 + r2:
+            return False
     return True
 
 
