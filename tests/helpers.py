@@ -41,3 +41,19 @@ def landings(result: Any) -> list[tuple[Footstep, SoleFrame]]:
             break
         out.append((f, next(s for s in ticks[k].sole_measured if s.side == f.side)))
     return out
+
+
+LANDING_XY = 0.01  # [m] measured sole centre vs the planned footstep, horizontally
+LANDING_Z = 0.005  # [m] vertically
+LANDING_YAW = 0.02  # [rad]
+
+
+def assert_landed_on_plan(result: Any, at_least: int) -> None:
+    """At least ``at_least`` footsteps landed, each within the LANDING_* tolerances, loaded."""
+    landed = landings(result)
+    assert len(landed) >= at_least
+    for f, sole in landed:
+        assert np.linalg.norm(sole.position[:2] - f.position[:2]) < LANDING_XY
+        assert abs(sole.position[2] - f.position[2]) < LANDING_Z
+        assert abs(sole.yaw - f.theta) < LANDING_YAW
+        assert sole.in_contact

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import landings
+from helpers import assert_landed_on_plan, landings
 
 from fapa.errors import InputError
 from fapa.kinematics import SoleReference, WholeBodyReference
@@ -288,20 +288,6 @@ def test_bad_pushes_and_periods_are_rejected(stood):
 # --------------------------------------------------------------------------- closed loop
 # The whole stack (IS-MPC, swing, whole-body IK, MuJoCo) through fapa.run.
 
-LANDING_XY = 0.01  # [m] measured sole vs planned footstep, horizontally
-LANDING_Z = 0.005  # [m] vertically
-LANDING_YAW = 0.02  # [rad]
-
-
-def _assert_landed_on_plan(result, at_least):
-    landed = landings(result)
-    assert len(landed) >= at_least
-    for f, sole in landed:
-        assert np.linalg.norm(sole.position[:2] - f.position[:2]) < LANDING_XY
-        assert abs(sole.position[2] - f.position[2]) < LANDING_Z
-        assert abs(sole.yaw - f.theta) < LANDING_YAW
-        assert sole.in_contact
-
 
 @pytest.fixture(scope="module")
 def walked_on_empty():
@@ -325,7 +311,7 @@ def test_the_closed_loop_walks_three_steps_with_every_mpc_tick_feasible(walked_o
 
 
 def test_closed_loop_feet_land_on_the_plan(walked_on_empty):
-    _assert_landed_on_plan(walked_on_empty, at_least=3)
+    assert_landed_on_plan(walked_on_empty, at_least=3)
 
 
 def test_the_estimated_com_follows_the_reference_and_the_margins_stay_open(walked_on_empty):
@@ -345,7 +331,7 @@ def test_it_steps_up_onto_the_platform_and_lands_on_the_plan(stepped_up):
     up = next(j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0)
     landed = landings(stepped_up)
     assert len(landed) > up - 2  # the first footstep up has landed
-    _assert_landed_on_plan(stepped_up, at_least=up - 1)
+    assert_landed_on_plan(stepped_up, at_least=up - 1)
 
 
 def test_a_moderate_push_is_recovered_and_reported(talos):

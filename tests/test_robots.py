@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers import landings
+from helpers import assert_landed_on_plan, landings
 
 from fapa.errors import InputError, PlanError, RobotError
 from fapa.kinematics import SoleReference, WholeBodyReference
@@ -23,9 +23,6 @@ from fapa.sim.fullbody import FullBodyPlant
 FULL_BODY = [name for name in available_robots() if "model" in load_robot(name).extra]
 """Every robot folder with a [model] table: a full-body MuJoCo robot."""
 
-LANDING_XY = 0.01  # [m] measured sole centre vs the planned footstep, horizontally
-LANDING_Z = 0.005  # [m] vertically
-LANDING_YAW = 0.02  # [rad]
 STAND_SAG = 5e-4  # [m] CoM sag after the plant's settling stand (≈ 0.1 mm measured)
 STAND_BIAS = 2e-3  # [m] CoM estimate's bias with noisy sensors (≈ 1 mm measured)
 STAND_SWAY = 0.01  # [m/s] RMS horizontal CoM velocity of the true CoM standing still
@@ -193,16 +190,6 @@ def test_stairs_beyond_g1s_reach_are_refused_by_plan_validation(g1):
 # --------------------------------------------------------------------------- every full-body robot
 
 
-def _assert_landed_on_plan(result, at_least: int) -> None:
-    landed = landings(result)
-    assert len(landed) >= at_least
-    for f, sole in landed:
-        assert np.linalg.norm(sole.position[:2] - f.position[:2]) < LANDING_XY
-        assert abs(sole.position[2] - f.position[2]) < LANDING_Z
-        assert abs(sole.yaw - f.theta) < LANDING_YAW
-        assert sole.in_contact
-
-
 @pytest.mark.parametrize("name", FULL_BODY)
 def test_the_robot_walks_a_few_steps_on_empty_and_lands_on_the_plan(name):
     result = run(RunConfig(scene="empty", plant=name, duration=4.5), keep_ticks=True)
@@ -211,7 +198,7 @@ def test_the_robot_walks_a_few_steps_on_empty_and_lands_on_the_plan(name):
     assert s["robot"] == name
     assert s["mpc"]["infeasible"] == 0
     assert s["steps_taken"] >= 3
-    _assert_landed_on_plan(result, at_least=3)
+    assert_landed_on_plan(result, at_least=3)
 
 
 @pytest.mark.parametrize("name", FULL_BODY)
@@ -222,4 +209,4 @@ def test_the_robot_steps_up_onto_the_platform_and_lands_on_the_plan(name):
     plan = result.plan
     up = next(j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0)
     assert len(landings(result)) > up - 2  # the first footstep up has landed
-    _assert_landed_on_plan(result, at_least=up - 1)
+    assert_landed_on_plan(result, at_least=up - 1)
