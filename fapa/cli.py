@@ -84,6 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
+    _add_run(sub)
+    _add_others(sub)
+    return parser
+
+
+def _add_run(sub: Any) -> None:
+    """The ``fapa run`` options."""
     r = sub.add_parser("run", help="run one closed-loop simulation")
     r.add_argument(
         "--scene", default=None, help=f"shipped scene or path to a .toml (default {DEFAULT_SCENE})"
@@ -139,6 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="end a full-body run at the first infeasible IS-MPC QP (as the template does)",
     )
+    _add_run_outputs(r)
+
+
+def _add_run_outputs(r: Any) -> None:
+    """The outputs of ``fapa run``: recording, summary, live view."""
     out = r.add_mutually_exclusive_group()
     out.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
     out.add_argument("--no-rrd", action="store_true", help="do not write a recording")
@@ -165,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--web-port", type=int, default=9090, help="port of the --serve web viewer (default 9090)"
     )
 
+
+def _add_others(sub: Any) -> None:
+    """``fapa sweep``, ``plot``, ``world``, ``worlds``, ``scenes`` and ``robots``."""
     sw = sub.add_parser("sweep", help="run a push-recovery sweep (a TOML spec) into a folder")
     sw.add_argument("spec", type=Path, help="sweep spec (.toml), see experiments/sweeps/")
     sw.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
@@ -210,7 +225,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenes", help="list the shipped scenes")
     sub.add_parser("robots", help="list the shipped robots")
-    return parser
 
 
 def _summary_line(summary: dict[str, object]) -> str:
