@@ -313,6 +313,24 @@ def validate_plan(plan: Plan, world: World, robot: RobotParams, tol: float = 1e-
             )
 
 
+def _polyline(
+    waypoints: Sequence[Sequence[float]], step_length: float, step_width: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checked waypoints (K, 2), their segments (K − 1, 2) and lengths (K − 1,) [m]."""
+    pts = np.asarray(waypoints, dtype=float)
+    if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != 2:
+        raise PlanError("walk generator: waypoints must be a list of at least two [x, y] points")
+    if not np.all(np.isfinite(pts)):
+        raise PlanError("walk generator: waypoints must be finite")
+    if not (step_length > 0.0 and step_width > 0.0):
+        raise PlanError("walk generator: step_length and step_width must be positive")
+    seg = np.diff(pts, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    if np.any(lengths <= 0.0):
+        raise PlanError("walk generator: consecutive waypoints must differ")
+    return pts, seg, lengths
+
+
 def walk_plan(
     waypoints: Sequence[Sequence[float]],
     step_length: float,
@@ -347,17 +365,7 @@ def walk_plan(
         PlanError: malformed or non-finite waypoints, a non-positive step
             length or width, repeated waypoints, or too many footsteps.
     """
-    pts = np.asarray(waypoints, dtype=float)
-    if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] != 2:
-        raise PlanError("walk generator: waypoints must be a list of at least two [x, y] points")
-    if not np.all(np.isfinite(pts)):
-        raise PlanError("walk generator: waypoints must be finite")
-    if not (step_length > 0.0 and step_width > 0.0):
-        raise PlanError("walk generator: step_length and step_width must be positive")
-    seg = np.diff(pts, axis=0)
-    lengths = np.linalg.norm(seg, axis=1)
-    if np.any(lengths <= 0.0):
-        raise PlanError("walk generator: consecutive waypoints must differ")
+    pts, seg, lengths = _polyline(waypoints, step_length, step_width)
     total = float(lengths.sum())
     if not math.isfinite(total / step_length):
         raise PlanError("walk generator: the path is too long for its step_length")
