@@ -324,7 +324,7 @@ def _run(
         meshes = plant.meshes()
         if meshes:
             recorder.log_robot_meshes(meshes)
-    walk = _Walk(config, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
+    walk = _Walk(config, robot, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
     if config.replan and adaptation is not None:
         walk.replanner = scene.replanner(world, robot)
     end_time = config.duration if config.duration is not None else plan.duration
@@ -385,6 +385,7 @@ class _Walk:
     def __init__(
         self,
         config: RunConfig,
+        robot: RobotParams,
         params: MpcParams,
         plan: Plan,
         plant: Plant,
@@ -401,7 +402,7 @@ class _Walk:
         self.stabilizer = plant.stabilizer(params.eta, params.dt)
         com0, _ = plant.measure_com()
         self.reference = LipState(com0, np.zeros(3), plan.anchor(0).copy())
-        self.feet = FootReferences(plan, resolve_robot(config).swing_height)
+        self.feet = FootReferences(plan, robot.swing_height)
         self.relax = not config.stops_on_infeasible
         self.outcome, self.reason = "completed", ""
         self.solve_ms: list[float] = []

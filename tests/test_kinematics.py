@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from fapa import robot_model
 from fapa.errors import InputError
 from fapa.kinematics import (
     SoleReference,
@@ -90,7 +91,7 @@ def test_initial_configuration_puts_the_soles_flat_on_their_targets(
     data.qpos[:] = standing
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
-    for site, ref in ((mjcf.LEFT_SOLE_SITE, LEFT), (mjcf.RIGHT_SOLE_SITE, RIGHT)):
+    for site, ref in ((robot_model.LEFT_SOLE_SITE, LEFT), (robot_model.RIGHT_SOLE_SITE, RIGHT)):
         np.testing.assert_allclose(data.site(site).xpos, ref.position, atol=1e-4)
         assert data.site(site).xmat[8] == pytest.approx(1.0, abs=1e-6)
     com = data.subtree_com[1]
@@ -112,7 +113,7 @@ def test_one_ik_step_reduces_the_com_and_swing_sole_errors(model, controller, st
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     com = data.subtree_com[1].copy()
-    right = data.site(mjcf.RIGHT_SOLE_SITE).xpos.copy()
+    right = data.site(robot_model.RIGHT_SOLE_SITE).xpos.copy()
     ref = WholeBodyReference(
         com=com + np.array([0.0, 0.02, -0.01]),
         com_velocity=np.zeros(3),

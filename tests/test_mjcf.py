@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from fapa import robot_model
 from fapa.errors import RobotError
 from fapa.robot import load_robot
 from fapa.sim import mjcf
@@ -36,7 +37,7 @@ def test_model_has_the_talos_dimensions(model):
 
 def test_total_mass_matches_pinocchio(talos, model):
     pin_model = pin.buildModelFromUrdf(
-        str(mjcf.urdf_file(mjcf.model_config(talos))), pin.JointModelFreeFlyer()
+        str(robot_model.urdf_file(robot_model.model_config(talos))), pin.JointModelFreeFlyer()
     )
     mass = float(model.body_subtreemass[0])
     assert mass == pytest.approx(pin.computeTotalMass(pin_model), abs=0.1)
@@ -51,11 +52,11 @@ def test_every_link_stays_a_body(model):
 def test_generated_xml_has_no_package_or_absolute_paths(talos):
     xml = mjcf.build_spec(talos, BLOCKS).to_xml()
     assert "package://" not in xml
-    assert str(mjcf.robots_data_dir()) not in xml
+    assert str(robot_model.robots_data_dir()) not in xml
 
 
 def test_one_servo_per_joint_with_the_configured_gains(talos, model):
-    cfg = mjcf.model_config(talos)
+    cfg = robot_model.model_config(talos)
     for a in range(model.nu):
         joint = model.joint(model.actuator_trnid[a, 0]).name
         group = cfg.servo_for(joint)
@@ -81,7 +82,7 @@ def test_sole_boxes_have_the_sole_rectangle(talos, model):
 
 def test_no_self_contact_at_the_walking_posture(talos, model):
     data = mujoco.MjData(model)
-    cfg = mjcf.model_config(talos)
+    cfg = robot_model.model_config(talos)
     for name, value in cfg.posture:
         data.qpos[model.joint(name).qposadr[0]] = value
     data.qpos[2] = 2.0  # far above the terrain
@@ -134,14 +135,14 @@ def test_a_bad_block_is_rejected(talos):
 
 
 def test_soles_and_terrain_get_the_configured_contact_softness(talos, model):
-    solref = mjcf.model_config(talos).contact_solref
+    solref = robot_model.model_config(talos).contact_solref
     assert solref == (0.005, 1.0)
     for name in (mjcf.LEFT_SOLE_GEOM, mjcf.RIGHT_SOLE_GEOM, "block_0", mjcf.GROUND_GEOM):
         np.testing.assert_allclose(model.geom_solref[model.geom(name).id], solref)
 
 
 def test_leg_servos_have_softer_swing_gains(talos):
-    cfg = mjcf.model_config(talos)
+    cfg = robot_model.model_config(talos)
     knee, shoulder = cfg.servo_for("leg_left_4_joint"), cfg.servo_for("arm_left_1_joint")
     assert knee.swing_kp is not None and knee.swing_kp < knee.kp
     assert shoulder.swing_kp is None

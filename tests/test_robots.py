@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 from helpers import assert_landed_on_plan, landings
 
+from fapa import robot_model
 from fapa.errors import InputError, PlanError, RobotError
 from fapa.kinematics import SoleReference, WholeBodyReference
 from fapa.robot import GRAVITY, available_robots, load_robot
@@ -74,7 +75,7 @@ def test_g1_sole_frame_is_on_the_bottom_of_the_foot(g1, g1_model):
     """The added sole link sits on the plane of the foot's contact spheres, below the ankle."""
     data = mujoco.MjData(g1_model)
     mujoco.mj_forward(g1_model, data)
-    cfg = mjcf.model_config(g1)
+    cfg = robot_model.model_config(g1)
     for sole_name in (cfg.left_sole_body, cfg.right_sole_body):
         sole = g1_model.body(sole_name).id
         foot = g1_model.body_parentid[sole]
@@ -97,7 +98,7 @@ def test_g1_pinocchio_model_has_the_sole_frames(g1, g1_model):
     from fapa.kinematics import PinocchioCentroidal
 
     pc = PinocchioCentroidal(g1_model, g1)
-    cfg = mjcf.model_config(g1)
+    cfg = robot_model.model_config(g1)
     data = mujoco.MjData(g1_model)
     mujoco.mj_forward(g1_model, data)
     q, _ = pc.to_pinocchio(data.qpos)
@@ -170,7 +171,7 @@ def test_the_moving_box_is_the_robots_own_and_the_papers_by_default(g1, tmp_path
 def test_a_malformed_sole_links_table_is_rejected(g1):
     model = {**g1.extra["model"], "sole_links": {"left_parent": "x", "offset": [0.0, 0.0]}}
     with pytest.raises(RobotError, match="sole_links"):
-        mjcf.model_config(replace(g1, extra={**g1.extra, "model": model}))
+        robot_model.model_config(replace(g1, extra={**g1.extra, "model": model}))
     model["sole_links"] = {"left_parent": "nope", "right_parent": "nope", "offset": [0, 0, 0]}
     with pytest.raises(RobotError, match="no link 'nope'"):
         mjcf.build_model(replace(g1, extra={**g1.extra, "model": model}))

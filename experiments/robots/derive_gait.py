@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from fapa import robot_model
 from fapa.errors import SolverError
 from fapa.kinematics import SoleReference, WholeBodyController, WholeBodyReference
 from fapa.robot import GRAVITY, RobotParams, load_robot
@@ -52,7 +53,7 @@ FRACTIONS = (1 / 3, 1 / 2, 2 / 3)  # CoM position between the rear and the front
 
 def foot_contact_points(robot: RobotParams, model: mujoco.MjModel) -> np.ndarray:
     """(N, 3) lowest points of the left foot's collision geoms, in the sole frame [m]."""
-    cfg = mjcf.model_config(robot)
+    cfg = robot_model.model_config(robot)
     sole = model.body(cfg.left_sole_body).id
     foot = int(model.body_parentid[sole])
     data = mujoco.MjData(model)
@@ -98,7 +99,7 @@ def report_foot(robot: RobotParams, model: mujoco.MjModel) -> None:
     )
     print(
         f"  robot.toml: [foot] {robot.foot_length} x {robot.foot_width} m, "
-        f"sole_center_x {mjcf.model_config(robot).sole_center_x}"
+        f"sole_center_x {robot_model.model_config(robot).sole_center_x}"
     )
 
 
@@ -281,7 +282,7 @@ def report_servos(robot: RobotParams, reference: RobotParams) -> None:
     for key in ("stance", "swing", "foot"):
         print(f"  {key:6s} {mine[key]:9.4f} / {ref[key]:9.4f}  ratio {mine[key] / ref[key]:.4f}")
     print(f"  (swing: about {hip} / {rhip}; foot: about {ankle} / {rankle})")
-    rcfg = mjcf.model_config(reference)
+    rcfg = robot_model.model_config(reference)
     leg, ank = rcfg.servo_for(rhip), rcfg.servo_for(rankle)
     rs, rw, rf = (mine[k] / ref[k] for k in ("stance", "swing", "foot"))
     print(f"scaled from {reference.name} (same natural frequency and damping ratio: kp, kv ∝ I):")
@@ -294,7 +295,7 @@ def report_servos(robot: RobotParams, reference: RobotParams) -> None:
         f"  ankles swing  kp {(ank.swing_kp or ank.kp) * rf:8.0f}  "
         f"kv {(ank.swing_kv or ank.kv) * rf:6.1f}"
     )
-    cfg = mjcf.model_config(robot)
+    cfg = robot_model.model_config(robot)
     for name in (hip, ankle):
         g = cfg.servo_for(name)
         print(f"  robot.toml {name}: kp {g.kp} kv {g.kv}, swing kp {g.swing_kp} kv {g.swing_kv}")

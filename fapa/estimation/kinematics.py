@@ -44,7 +44,8 @@ class RobotKinematics:
 
     def __init__(self, model: mujoco.MjModel, sole_sites: tuple[str, str]) -> None:
         self.model = model
-        self.data = mujoco.MjData(model)
+        # a private evaluation buffer of the robot model (never the simulation's state)
+        self._eval = mujoco.MjData(model)
         free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
         self._fq = int(model.jnt_qposadr[free])
         self._fv = int(model.jnt_dofadr[free])
@@ -76,24 +77,24 @@ class RobotKinematics:
         self, quat: np.ndarray, q: np.ndarray, gyro: np.ndarray, dq: np.ndarray
     ) -> BodyKinematics:
         """Soles and CoM relative to the base at orientation ``quat`` and joints ``q``, ``dq``."""
-        model, data = self.model, self.data
-        data.qpos[:] = self.configuration(np.zeros(3), quat, q)
+        model, ev = self.model, self._eval
+        ev.qpos[:] = self.configuration(np.zeros(3), quat, q)
         qvel = self.velocity(np.zeros(3), gyro, dq)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
+        mujoco.mj_kinematics(model, ev)
+        mujoco.mj_comPos(model, ev)
         soles = np.empty((2, 3))
         vels = np.empty((2, 3))
         rots = np.empty((2, 3, 3))
         for i, site in enumerate(self._sites):
-            mujoco.mj_jacSite(model, data, self._jacp, None, site)
-            soles[i] = data.site_xpos[site]
+            mujoco.mj_jacSite(model, ev, self._jacp, None, site)
+            soles[i] = ev.site_xpos[site]
             vels[i] = self._jacp @ qvel
-            rots[i] = data.site_xmat[site].reshape(3, 3)
-        mujoco.mj_jacSubtreeCom(model, data, self._jacp, self._base)
+            rots[i] = ev.site_xmat[site].reshape(3, 3)
+        mujoco.mj_jacSubtreeCom(model, ev, self._jacp, self._base)
         return BodyKinematics(
             soles=soles,
             sole_velocities=vels,
             sole_rotations=rots,
-            com=data.subtree_com[self._base].copy(),
+            com=ev.subtree_com[self._base].copy(),
             com_velocity=self._jacp @ qvel,
         )

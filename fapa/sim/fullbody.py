@@ -36,6 +36,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from fapa import robot_model
 from fapa.errors import InputError, SolverError
 from fapa.estimation.estimator import StateEstimator, estimator_params
 from fapa.estimation.kinematics import RobotKinematics
@@ -254,8 +255,8 @@ class FullBodyPlant:
         model = self.model
         self._left_geom = model.geom(mjcf.LEFT_SOLE_GEOM).id
         self._right_geom = model.geom(mjcf.RIGHT_SOLE_GEOM).id
-        self._left_site = model.site(mjcf.LEFT_SOLE_SITE).id
-        self._right_site = model.site(mjcf.RIGHT_SOLE_SITE).id
+        self._left_site = model.site(robot_model.LEFT_SOLE_SITE).id
+        self._right_site = model.site(robot_model.RIGHT_SOLE_SITE).id
         self._base = model.body(self.controller.config.base_body).id
         self._terrain = model.geom_bodyid == 0
         self._sole_index = {self._left_geom: 0, self._right_geom: 1}
@@ -290,7 +291,9 @@ class FullBodyPlant:
         self.data.time = -round(self.options.settle_time / 0.01) * 0.01
         mujoco.mj_forward(model, self.data)
         self.sensors.sample(self.data)
-        kinematics = RobotKinematics(model, (mjcf.LEFT_SOLE_SITE, mjcf.RIGHT_SOLE_SITE))
+        kinematics = RobotKinematics(
+            model, (robot_model.LEFT_SOLE_SITE, robot_model.RIGHT_SOLE_SITE)
+        )
         self.estimator = StateEstimator(
             kinematics, self.mass, estimator_params(robot.extra, robot.name), 0.01
         )
@@ -573,8 +576,8 @@ class FullBodyPlant:
                 data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
             mujoco.mj_step(model, data)
             self.sensors.sample(data)
-            # the contact forces left in data are those that acted over this step
-            mujoco.mj_rnePostConstraint(model, data)
+            # the force/torque sensors make mj_step compute cfrc_ext: the contact
+            # forces that acted over this step
             self._impulse += h * data.cfrc_ext[self._sole_bodies, 3:]
         self._check_warnings(t_end)
         data.xfrc_applied[self._base, :3] = 0.0

@@ -44,33 +44,13 @@ from fapa.robot_model import (
     LEFT_SOLE_SITE,
     RIGHT_SOLE_SITE,
     ModelConfig,
-    ServoGroup,
-    SoleLinks,
     integrator_enum,
     model_config,
     robot_urdf,
     robots_data_dir,
-    urdf_file,
 )
 from fapa.sim import sensors
 from fapa.world import Block
-
-__all__ = [  # the robot description is fapa.robot_model's; these names are re-exported
-    "LEFT_SOLE_SITE",
-    "RIGHT_SOLE_SITE",
-    "ModelConfig",
-    "ServoGroup",
-    "SoleLinks",
-    "add_terrain",
-    "build_model",
-    "build_robot_spec",
-    "build_spec",
-    "model_config",
-    "robot_urdf",
-    "robots_data_dir",
-    "urdf_file",
-    "visual_meshes",
-]
 
 log = logging.getLogger(__name__)
 

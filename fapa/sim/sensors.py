@@ -66,7 +66,8 @@ class SensingParams:
         force: ankle force/torque sensor, force [N].
         torque: ankle force/torque sensor, torque [N m].
         localization_position: base position from localization [m].
-        localization_orientation: base orientation from localization, per axis [rad].
+        localization_orientation: base orientation from localization, per axis [rad];
+            a localization sample is one pose, so it takes the position's latency.
         localization_rate: localization samples per second [Hz] (≤ 100).
     """
 
