@@ -415,14 +415,13 @@ class _Walk:
         self.adapted: range | None = None
         self.push_dv = [np.zeros(3) for _ in config.pushes]
         self.replanner: Replanner | None = None
+        self._pushed = np.zeros(3)
 
     def tick(self, k: int, t: float) -> bool:
         """One control tick at time ``t`` [s]; False when the run ends here."""
         dt = self.params.dt
         com, vel = self.plant.measure_com()
-        reference = self.stabilizer.reference(
-            self.reference, com, vel, self.plant.pushed_velocity() if k > 0 else np.zeros(3)
-        )
+        reference = self.stabilizer.reference(self.reference, com, vel, self._pushed)
         state = gait_state(com, vel, reference)
         t0 = time.perf_counter()
         problem = self.mpc.build(state, self.plan, t)
@@ -456,12 +455,13 @@ class _Walk:
         if fell:
             self.outcome, self.reason = "fell", f"fell at t={t + dt:.2f} s: {fell}"
             return False
-        pushed = self.plant.pushed_velocity()
+        # what the plant attributes to external forces over this tick: for the
+        # stabilizer at the next tick, and summed over each push and the PUSH_WINDOW
+        # after it (an estimator takes a while)
+        self._pushed = self.plant.pushed_velocity()
         for i, p in enumerate(self.config.pushes):
             if p.t < t + dt and t < p.t_end + PUSH_WINDOW:
-                # what the plant attributes to external forces, over the push
-                # and the PUSH_WINDOW after it (an estimator takes a while)
-                self.push_dv[i] += pushed
+                self.push_dv[i] += self._pushed
         if self.recorder is not None or self.keep_ticks or self.on_tick is not None:
             t2 = time.perf_counter()
             self._record(k, t + dt, problem, result, support)
