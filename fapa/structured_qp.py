@@ -161,7 +161,7 @@ class StructuredSolver:
         kmat[:m, :m] = self._aha * eye_m
         kmat[m:, :m] = ha[ii, None] * onehot
         kmat[:m, m:] = kmat[m:, :m].T
-        kmat[m:, m:] = hinv[np.ix_(ii, ii)] * same
+        kmat[m:, m:] = hinv[ii[:, None], ii] * same
         rhs = np.concatenate([b + ay, fixed + y[ii, jj]])
         try:
             mu = np.linalg.solve(kmat, rhs)

@@ -261,9 +261,7 @@ class FullBodyPlant:
         self._terrain = model.geom_bodyid == 0
         self._sole_index = {self._left_geom: 0, self._right_geom: 1}
         self._f6 = np.zeros(6)
-        self._impulse = np.zeros((2, 3))
-        self._tick_dt = 0.0
-        self._com_velocity_start = np.zeros(3)
+        self._cfrc_sum = np.zeros((model.nbody, 6))
         self._sole_bodies = model.geom_bodyid[[self._left_geom, self._right_geom]]
         self._act_q = model.jnt_qposadr[model.actuator_trnid[:, 0]]
         free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
@@ -330,7 +328,10 @@ class FullBodyPlant:
 
     def true_com(self) -> tuple[np.ndarray, np.ndarray]:
         """The simulation's CoM position [m] and velocity [m/s] (truth: for scoring only)."""
-        return self.pinocchio.com(self.data.qpos, self.data.qvel)
+        model, data = self.model, self.data
+        mujoco.mj_comVel(model, data)  # after the positions of _after_physics
+        mujoco.mj_subtreeVel(model, data)
+        return data.subtree_com[self._base].copy(), data.subtree_linvel[self._base].copy()
 
     def measured_com(self) -> tuple[np.ndarray, np.ndarray]:
         """The estimated CoM position [m] and velocity [m/s] (from the sensors)."""
@@ -395,37 +396,23 @@ class FullBodyPlant:
         terrain, and the other foot if they touch); divided by the control
         period it is the mean contact force of the tick.
         """
-        return self._impulse[0].copy(), self._impulse[1].copy()
-
-    def external_impulse(self) -> np.ndarray:
-        """Impulse of the external forces other than gravity and sole contacts, last tick [N s].
-
-        The momentum balance of the whole robot over the control tick,
-        m Δv_CoM − (contact impulse on the soles) − m g Δt: what pushed the
-        robot besides the terrain under its feet (a push; zero otherwise, up
-        to the integration error). It is what a robot measures with its
-        ankle force/torque sensors and its CoM velocity estimate.
-        """
-        _, v1 = self.true_com()
-        dt = self._tick_dt
-        gravity = self.mass * np.asarray(self.model.opt.gravity) * dt
-        contact = self._impulse[0] + self._impulse[1]
-        return self.mass * (v1 - self._com_velocity_start) - contact - gravity
+        left, right = self.timestep * self._cfrc_sum[self._sole_bodies, 3:]
+        return left, right
 
     def terrain_contacts(self) -> list[str]:
         """Names of the bodies, other than the soles, touching the terrain."""
         model, data = self.model, self.data
-        names: list[str] = []
-        for i in range(data.ncon):
-            con = data.contact[i]
-            g1, g2 = int(con.geom1), int(con.geom2)
-            for a, b in ((g1, g2), (g2, g1)):
-                if self._terrain[a] and not self._terrain[b]:
-                    if b not in (self._left_geom, self._right_geom):
-                        name = str(model.body(model.geom_bodyid[b]).name)
-                        if name not in names:
-                            names.append(name)
-        return names
+        pairs = data.contact.geom[: data.ncon]
+        on_terrain = self._terrain[pairs]
+        # the geom of each terrain contact that is not terrain (−1: none)
+        other = np.where(
+            on_terrain[:, 0] & ~on_terrain[:, 1],
+            pairs[:, 1],
+            np.where(on_terrain[:, 1] & ~on_terrain[:, 0], pairs[:, 0], -1),
+        )
+        other = other[(other >= 0) & (other != self._left_geom) & (other != self._right_geom)]
+        bodies = dict.fromkeys(int(model.geom_bodyid[g]) for g in other)
+        return [str(model.body(b).name) for b in bodies]
 
     def fall_reason(self) -> str | None:
         """Why the robot is considered fallen, or None while it stands/walks."""
@@ -435,9 +422,7 @@ class FullBodyPlant:
         if touching:
             return f"{', '.join(touching)} touched the terrain"
         base, quat = self.base_pose()
-        left, right = self.sole_poses()
-        lowest = min(left.position[2], right.position[2])
-        height = base[2] - lowest
+        height = base[2] - self.data.site_xpos[[self._left_site, self._right_site], 2].min()
         bound = self.options.fall_height * self._stand_height
         if height < bound:
             return f"the base is {height:.2f} m above the lowest sole (below {bound:.2f} m)"
@@ -566,10 +551,9 @@ class FullBodyPlant:
         """Physics for ``n_sub`` steps, the targets moving along q̇*; pushes act on the base."""
         model, data = self.model, self.data
         h = model.opt.timestep
-        self._impulse[:] = 0.0
-        self._tick_dt = n_sub * h
+        cfrc = self._cfrc_sum
+        cfrc[:] = 0.0
         t_end = float(data.time) + n_sub * h  # data.time restarts when MuJoCo resets the state
-        _, self._com_velocity_start = self.true_com()
         for i in range(n_sub):
             data.ctrl[:] = targets.start + ((i + 1) * h) * targets.velocity + targets.offset
             if self._pushes:
@@ -578,7 +562,7 @@ class FullBodyPlant:
             self.sensors.sample(data)
             # the force/torque sensors make mj_step compute cfrc_ext: the contact
             # forces that acted over this step
-            self._impulse += h * data.cfrc_ext[self._sole_bodies, 3:]
+            np.add(cfrc, data.cfrc_ext, out=cfrc)
         self._check_warnings(t_end)
         data.xfrc_applied[self._base, :3] = 0.0
 
