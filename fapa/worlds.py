@@ -93,8 +93,18 @@ class _Kind:
 
     name: ClassVar[str]
     description: ClassVar[str]
-    defaults: ClassVar[dict[str, float]]
-    docs: ClassVar[dict[str, str]]
+    params: ClassVar[dict[str, tuple[float, str]]]
+    """Each parameter's default and one-line description (with its unit)."""
+
+    @property
+    def defaults(self) -> dict[str, float]:
+        """Each parameter's default."""
+        return {k: default for k, (default, _) in self.params.items()}
+
+    @property
+    def docs(self) -> dict[str, str]:
+        """Each parameter's description."""
+        return {k: doc for k, (_, doc) in self.params.items()}
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         """Blocks and the goal (x, y, θ) in the local frame (start at the origin facing +x)."""
@@ -114,24 +124,11 @@ class _Kind:
                 raise InputError(f"world {self.name}: {k} must be > 0, got {p[k]}")
 
 
-_STAIR_DEFAULTS = {
-    "count": 5,
-    "rise": 0.05,
-    "depth": 0.45,
-    "width": 1.5,
-    "landing": 1.0,
-    "jitter": 0.2,
-    "yaw": 0.5,
+_ENDS = {
+    "landing": (1.0, "length of the start and end landings [m]"),
+    "yaw": (0.5, "the world's heading is drawn in [-yaw, yaw] [rad]"),
 }
-_STAIR_DOCS = {
-    "count": "number of stairs",
-    "rise": "nominal rise of a stair [m]",
-    "depth": "nominal depth of a tread [m]",
-    "width": "width of the staircase [m]",
-    "landing": "length of the start and end landings [m]",
-    "jitter": "each rise and depth is drawn within ±jitter of nominal (fraction)",
-    "yaw": "the world's heading is drawn in [-yaw, yaw] [rad]",
-}
+"""The parameters every kind has: the landings at both ends and the heading range."""
 _OVERLAP = 1e-3
 """Every block is this much longer and wider than its layout [m]: neighbours overlap
 (the higher covers) instead of touching, which the polygon operations of
@@ -168,22 +165,31 @@ def _stair_draws(p: dict[str, float], rng: np.random.Generator) -> tuple[list[fl
     return _draws(rng, p["rise"], p["jitter"], n), _draws(rng, p["depth"], p["jitter"], n - 1)
 
 
-class StairsUp(_Kind):
+class _Stairs(_Kind):
+    """A kind of staircase: count, rise, depth, width and jitter of its stairs."""
+
+    params: ClassVar[dict[str, tuple[float, str]]] = {
+        "count": (5, "number of stairs"),
+        "rise": (0.05, "nominal rise of a stair [m]"),
+        "depth": (0.45, "nominal depth of a tread [m]"),
+        "width": (1.5, "width of the staircase [m]"),
+        "jitter": (0.2, "each rise and depth is drawn within ±jitter of nominal (fraction)"),
+        **_ENDS,
+    }
+
+
+class StairsUp(_Stairs):
     name = "stairs-up"
     description = "a straight staircase up, landings at both ends"
-    defaults: ClassVar[dict[str, float]] = _STAIR_DEFAULTS
-    docs: ClassVar[dict[str, str]] = _STAIR_DOCS
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         rises, depths = _stair_draws(p, rng)
         return _profile(p, [0.0, *np.cumsum(rises).tolist()], depths)
 
 
-class StairsDown(_Kind):
+class StairsDown(_Stairs):
     name = "stairs-down"
     description = "a straight staircase down from a platform"
-    defaults: ClassVar[dict[str, float]] = _STAIR_DEFAULTS
-    docs: ClassVar[dict[str, str]] = _STAIR_DOCS
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         rises, depths = _stair_draws(p, rng)
@@ -191,11 +197,13 @@ class StairsDown(_Kind):
         return _profile(p, [total, *(total - np.cumsum(rises)).tolist()], depths)
 
 
-class UpDown(_Kind):
+class UpDown(_Stairs):
     name = "up-down"
     description = "stairs up to a platform and down the other side"
-    defaults: ClassVar[dict[str, float]] = {**_STAIR_DEFAULTS, "top": 1.0}
-    docs: ClassVar[dict[str, str]] = {**_STAIR_DOCS, "top": "length of the top platform [m]"}
+    params: ClassVar[dict[str, tuple[float, str]]] = {
+        **_Stairs.params,
+        "top": (1.0, "length of the top platform [m]"),
+    }
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n = int(p["count"])
@@ -206,16 +214,15 @@ class UpDown(_Kind):
         return _profile(p, [0.0, *up.tolist(), *down.tolist()], depths)
 
 
-class TurningStairs(_Kind):
+class TurningStairs(_Stairs):
     name = "turning-stairs"
     description = "a staircase up that turns by `turn` per stair, left or right (seeded)"
-    defaults: ClassVar[dict[str, float]] = {
-        **_STAIR_DEFAULTS,
-        "count": 6,
-        "depth": 0.5,
-        "turn": 0.12,
+    params: ClassVar[dict[str, tuple[float, str]]] = {
+        **_Stairs.params,
+        "count": (6, "number of stairs"),
+        "depth": (0.5, "nominal depth of a tread [m]"),
+        "turn": (0.12, "heading change per stair [rad]"),
     }
-    docs: ClassVar[dict[str, str]] = {**_STAIR_DOCS, "turn": "heading change per stair [rad]"}
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n, w, land = int(p["count"]), p["width"], p["landing"]
@@ -244,21 +251,12 @@ class TurningStairs(_Kind):
 class RandomHeights(_Kind):
     name = "random-heights"
     description = "a field of square cells of random heights"
-    defaults: ClassVar[dict[str, float]] = {
-        "count": 8,
-        "rows": 3,
-        "cell": 0.5,
-        "rise": 0.06,
-        "landing": 1.0,
-        "yaw": 0.5,
-    }
-    docs: ClassVar[dict[str, str]] = {
-        "count": "cells along the walk",
-        "rows": "cells across",
-        "cell": "side of a cell [m]",
-        "rise": "largest height difference between neighbouring cells [m]",
-        "landing": "length of the start and end landings [m]",
-        "yaw": "the world's heading is drawn in [-yaw, yaw] [rad]",
+    params: ClassVar[dict[str, tuple[float, str]]] = {
+        "count": (8, "cells along the walk"),
+        "rows": (3, "cells across"),
+        "cell": (0.5, "side of a cell [m]"),
+        "rise": (0.06, "largest height difference between neighbouring cells [m]"),
+        **_ENDS,
     }
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
@@ -282,25 +280,14 @@ class RandomHeights(_Kind):
 class SteppingStones(_Kind):
     name = "stepping-stones"
     description = "two staggered rows of square stones, one per foot"
-    defaults: ClassVar[dict[str, float]] = {
-        "count": 6,
-        "size": 0.4,
-        "gap": 0.1,
-        "spread": 0.05,
-        "jitter": 0.02,
-        "rise": 0.03,
-        "landing": 1.0,
-        "yaw": 0.5,
-    }
-    docs: ClassVar[dict[str, str]] = {
-        "count": "stones per row",
-        "size": "side of a stone [m]",
-        "gap": "gap between consecutive stones of a row [m]",
-        "spread": "lateral gap between the two rows [m]",
-        "jitter": "each stone is displaced by up to this in x and y [m]",
-        "rise": "each stone's height is drawn in [-rise, rise] [m]",
-        "landing": "length of the start and end landings [m]",
-        "yaw": "the world's heading is drawn in [-yaw, yaw] [rad]",
+    params: ClassVar[dict[str, tuple[float, str]]] = {
+        "count": (6, "stones per row"),
+        "size": (0.4, "side of a stone [m]"),
+        "gap": (0.1, "gap between consecutive stones of a row [m]"),
+        "spread": (0.05, "lateral gap between the two rows [m]"),
+        "jitter": (0.02, "each stone is displaced by up to this in x and y [m]"),
+        "rise": (0.03, "each stone's height is drawn in [-rise, rise] [m]"),
+        **_ENDS,
     }
 
     def check(self, p: dict[str, float]) -> None:
