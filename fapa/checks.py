@@ -14,7 +14,7 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +94,45 @@ def table(value: object, where: str, error: type[InputError] = InputError) -> di
     if not isinstance(value, dict):
         raise error(f"{where}: expected a table, got {value!r}")
     return value
+
+
+def field(
+    data: Mapping[str, Any],
+    key: str,
+    where: str,
+    ranges: Mapping[str, tuple[float, float, bool]],
+    error: type[InputError] = InputError,
+    default: float | None = None,
+) -> float:
+    """The number ``data[key]`` within ``ranges[key]`` = (lo, hi, lo open), or ``default``.
+
+    Raises:
+        error: missing and without a default, or not a number in its range.
+    """
+    if key not in data:
+        if default is None:
+            raise error(f"{where}: missing field {key!r}")
+        return default
+    lo, hi, lo_open = ranges[key]
+    return number(data[key], f"{where}.{key}", lo, hi, lo_open=lo_open, error=error)
+
+
+def tables(
+    values: list[Any],
+    where: str,
+    fields: set[str] | frozenset[str],
+    error: type[InputError] = InputError,
+) -> Iterator[tuple[str, dict[str, Any]]]:
+    """(``where[i]``, table) of each entry of an array of tables, each checked a table
+    with only known ``fields``.
+
+    Raises:
+        error: an entry is not a table or has an unknown field.
+    """
+    for i, value in enumerate(values):
+        w = f"{where}[{i}]"
+        known_fields(table(value, w, error), fields, w, error)
+        yield w, value
 
 
 def known_fields(

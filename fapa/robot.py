@@ -137,22 +137,15 @@ _TOP_FIELDS = frozenset(
 ``sensing`` and ``model`` are checked by the full-body modules that read them
 (:func:`fapa.run.check_config` calls them)."""
 _RANGES: dict[str, tuple[float, float, bool]] = {
-    # field: (lo, hi, lo open), SI units
+    # field(s): (lo, hi, lo open), SI units
     "mass": (0.0, 1000.0, True),
-    "length": (0.01, 1.0, False),
-    "width": (0.01, 1.0, False),
+    **dict.fromkeys(("length", "width"), (0.01, 1.0, False)),
     "com_height": (0.1, 3.0, False),
     "swing_height": (0.0, 0.5, False),
-    "dz_min": (-1.0, 1.0, False),
-    "dz_max": (-1.0, 1.0, False),
-    "dtheta_min": (-math.pi, math.pi, False),
-    "dtheta_max": (-math.pi, math.pi, False),
-    "t_ds_min": (0.0, 10.0, True),
-    "t_ds_max": (0.0, 10.0, True),
-    "t_ss_min": (0.0, 10.0, True),
-    "t_ss_max": (0.0, 10.0, True),
-    "gain": (0.0, 1.0, True),
-    "reset_threshold": (0.0, 1.0, True),
+    **dict.fromkeys(("dz_min", "dz_max"), (-1.0, 1.0, False)),
+    **dict.fromkeys(("dtheta_min", "dtheta_max"), (-math.pi, math.pi, False)),
+    **dict.fromkeys(("t_ds_min", "t_ds_max", "t_ss_min", "t_ss_max"), (0.0, 10.0, True)),
+    **dict.fromkeys(("gain", "reset_threshold"), (0.0, 1.0, True)),
     "vertex": (-2.0, 2.0, False),
 }
 """Range of each number of a ``robot.toml`` (a kinematic-region vertex: |x|, |y| ≤ 2 m)."""
@@ -160,12 +153,7 @@ _MAX_VERTICES = 64
 
 
 def _num(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
-    if key not in table:
-        if default is None:
-            raise RobotError(f"{where}: missing field {key!r}")
-        return default
-    lo, hi, lo_open = _RANGES[key]
-    return checks.number(table[key], f"{where}.{key}", lo, hi, lo_open=lo_open, error=RobotError)
+    return checks.field(table, key, where, _RANGES, RobotError, default)
 
 
 def _section(data: dict[str, Any], key: str, where: str, fields: set[str]) -> dict[str, Any]:

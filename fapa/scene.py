@@ -58,20 +58,13 @@ FOOTSTEPS_LIMIT = 100_000
 MAX_WAYPOINTS = 1000
 """Most waypoints of a walk."""
 _RANGES: dict[str, tuple[float, float, bool]] = {
-    # field: (lo, hi, lo open)
-    "x": (-WORLD_EXTENT, WORLD_EXTENT, False),
-    "y": (-WORLD_EXTENT, WORLD_EXTENT, False),
-    "z": (-WORLD_EXTENT, WORLD_EXTENT, False),
-    "lx": (0.0, 2.0 * WORLD_EXTENT, True),
-    "ly": (0.0, 2.0 * WORLD_EXTENT, True),
-    "yaw": (-2.0 * math.pi, 2.0 * math.pi, False),
-    "theta": (-2.0 * math.pi, 2.0 * math.pi, False),
-    "step_length": (0.01, 2.0, False),
-    "step_width": (0.01, 2.0, False),
-    "t_ds": (0.0, 10.0, True),
-    "t_ss": (0.0, 10.0, True),
-    "t_init": (0.0, 60.0, False),
-    "final_stand": (0.0, 60.0, False),
+    # field(s): (lo, hi, lo open)
+    **dict.fromkeys(("x", "y", "z"), (-WORLD_EXTENT, WORLD_EXTENT, False)),
+    **dict.fromkeys(("lx", "ly"), (0.0, 2.0 * WORLD_EXTENT, True)),
+    **dict.fromkeys(("yaw", "theta"), (-2.0 * math.pi, 2.0 * math.pi, False)),
+    **dict.fromkeys(("step_length", "step_width"), (0.01, 2.0, False)),
+    **dict.fromkeys(("t_ds", "t_ss"), (0.0, 10.0, True)),
+    **dict.fromkeys(("t_init", "final_stand"), (0.0, 60.0, False)),
 }
 """Range of each numeric field of a scene [m, rad, s]."""
 _STEP_TIMES = (0.0, 60.0, False)
@@ -204,10 +197,7 @@ def _explicit_plan(p: dict[str, Any], world: World, where: str, limit: int) -> P
             f"{where}.footsteps: needs 3 to {limit} entries (max_footsteps), got {len(raw)}"
         )
     steps = []
-    for i, f in enumerate(raw):
-        w = f"{where} footsteps[{i}]"
-        checks.table(f, w, SceneError)
-        checks.known_fields(f, _STEP_FIELDS, w, SceneError)
+    for w, f in checks.tables(raw, f"{where} footsteps", _STEP_FIELDS, SceneError):
         x, y = _num(f, "x", w), _num(f, "y", w)
         z = f.get("z")
         if z is None:
@@ -229,12 +219,7 @@ def _explicit_plan(p: dict[str, Any], world: World, where: str, limit: int) -> P
 
 
 def _num(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
-    if key not in table:
-        if default is None:
-            raise SceneError(f"{where}: missing field {key!r}")
-        return default
-    lo, hi, lo_open = _RANGES[key]
-    return checks.number(table[key], f"{where}.{key}", lo, hi, lo_open=lo_open, error=SceneError)
+    return checks.field(table, key, where, _RANGES, SceneError, default)
 
 
 def available_scenes() -> list[tuple[str, str]]:
@@ -320,10 +305,7 @@ def load_scene(name_or_path: str | Path) -> Scene:
             f"{path.name}: 'blocks' must be an array of 1 to {MAX_BLOCKS} tables ([[blocks]])"
         )
     blocks = []
-    for i, b in enumerate(raw_blocks):
-        where = f"{path.name} blocks[{i}]"
-        checks.table(b, where, SceneError)
-        checks.known_fields(b, _BLOCK_FIELDS, where, SceneError)
+    for where, b in checks.tables(raw_blocks, f"{path.name} blocks", _BLOCK_FIELDS, SceneError):
         vals = {k: _num(b, k, where, 0.0 if k == "yaw" else None) for k in _BLOCK_FIELDS}
         blocks.append(Block(**vals))
     plan = data.get("plan")

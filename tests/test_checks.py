@@ -66,3 +66,22 @@ def test_outputs_are_checked_writable_and_distinct_without_writing(tmp_path):
 
 def test_a_long_path_is_shortened_in_messages():
     assert len(checks.show("a" * 500)) < 90
+
+
+def test_a_field_is_a_number_in_its_range_or_its_default():
+    ranges = {"t": (0.0, 1.0, True)}
+    assert checks.field({"t": 0.5}, "t", "w", ranges) == 0.5
+    assert checks.field({}, "t", "w", ranges, default=0.25) == 0.25
+    with pytest.raises(SceneError, match="w: missing field 't'"):
+        checks.field({}, "t", "w", ranges, SceneError)
+    with pytest.raises(SceneError, match=r"w.t: must be in \(0, 1\], got 0"):
+        checks.field({"t": 0.0}, "t", "w", ranges, SceneError)
+
+
+def test_an_array_of_tables_names_the_entry_that_is_not_a_table_or_has_an_unknown_field():
+    fields = {"a"}
+    assert list(checks.tables([{"a": 1}, {}], "w", fields)) == [("w[0]", {"a": 1}), ("w[1]", {})]
+    with pytest.raises(SceneError, match=r"w\[1\]: expected a table"):
+        list(checks.tables([{}, 3], "w", fields, SceneError))
+    with pytest.raises(SceneError, match=r"w\[0\]: unknown field\(s\) 'b'; valid fields: a"):
+        list(checks.tables([{"b": 1}], "w", fields, SceneError))
