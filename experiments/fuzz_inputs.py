@@ -397,13 +397,8 @@ def robot_case(name: str, text: str | bytes, expect: str = "refuse") -> Case:
     )
 
 
-GOOD_SPEC = """
-scenes = ["empty"]
-directions = 2
-times = [4.5]
-magnitudes = [1.0]
-settle = 0.5
-"""
+GOOD_SPEC = (Path(__file__).parent / "sweeps" / "smoke.toml").read_text()
+"""The smallest valid sweep spec (2 runs), which the spec cases vary."""
 
 
 def spec_cases() -> list[Case]:

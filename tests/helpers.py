@@ -57,3 +57,20 @@ def assert_landed_on_plan(result: Any, at_least: int) -> None:
         assert abs(sole.position[2] - f.position[2]) < LANDING_Z
         assert abs(sole.yaw - f.theta) < LANDING_YAW
         assert sole.in_contact
+
+
+def walk_scene(length: float, block: tuple[float, float] | None = None) -> str:
+    """A scene file's text: a straight walk of ``length`` [m] along +x, 0.25 m steps.
+
+    ``block`` = (x, lx) [m]: one flat block at z = 0, 3 m wide, centred at (x, 0)
+    and ``lx`` long, before the ``[plan]`` table (none: the plan table only).
+    """
+    blocks = (
+        ""
+        if block is None
+        else (f"\n[[blocks]]\nx = {block[0]}\ny = 0.0\nlx = {block[1]}\nly = 3.0\nz = 0.0\n")
+    )
+    return blocks + (
+        f'\n[plan]\ngenerator = "walk"\nwaypoints = [[0.0, 0.0], [{length}, 0.0]]\n'
+        "step_length = 0.25\nstep_width = 0.2\nt_ds = 0.4\nt_ss = 0.6\n"
+    )

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import walk_scene
 
 T = ["run", "--plant", "template", "--scene", "empty", "--adapt", "none"]
 """The template run: the cheapest real run."""
@@ -32,29 +33,10 @@ TALOS = [*T[:2], "talos", *T[3:]]
 BOUND = 30.0
 """Wall time a refused command may take at most [s] (a loaded machine included)."""
 
-GOOD_WALK = """
-[[blocks]]
-x = 1.5
-y = 0.0
-lx = 6.0
-ly = 3.0
-z = 0.0
-
-[plan]
-generator = "walk"
-waypoints = [[0.0, 0.0], [1.0, 0.0]]
-step_length = 0.25
-step_width = 0.2
-t_ds = 0.4
-t_ss = 0.6
-"""
-GOOD_SPEC = """
-scenes = ["empty"]
-directions = 2
-times = [4.5]
-magnitudes = [1.0]
-settle = 0.5
-"""
+GOOD_WALK = walk_scene(1.0, block=(1.5, 6.0))
+"""A 1 m walk on a 6 m × 3 m block."""
+GOOD_SPEC = (Path(__file__).parents[1] / "experiments" / "sweeps" / "smoke.toml").read_text()
+"""The smallest valid sweep spec (2 runs)."""
 
 
 def fapa(args, cwd, timeout=120.0, **kw):
@@ -112,6 +94,15 @@ def _walk(**changes):
 
 def _spec(text):
     return lambda d: (d / "spec.toml").write_text(text)
+
+
+SWEEP = ["sweep", "spec.toml", "--out", "o"]
+"""The sweep of ``spec.toml`` into the folder ``o``."""
+
+
+def _sweep_case(name, message, spec=GOOD_SPEC, options=()):
+    """(id, setup, arguments, message) of a sweep of ``spec`` with more ``options``."""
+    return (name, _spec(spec), [*SWEEP, *options], message)
 
 
 LONG_NAME = "a" * 300
@@ -249,70 +240,42 @@ CASES = [
     (
         "spec not UTF-8",
         _bytes("spec.toml", b"scenes = [\xff]"),
-        ["sweep", "spec.toml", "--out", "o"],
+        SWEEP,
         "not UTF-8",
     ),
-    (
+    _sweep_case(
         "a million directions",
-        _spec(GOOD_SPEC.replace("directions = 2", "directions = 1000000")),
-        ["sweep", "spec.toml", "--out", "o"],
         "directions",
+        GOOD_SPEC.replace("directions = 2", "directions = 1000000"),
     ),
-    (
+    _sweep_case(
         "bisection tol 1e-300",
-        _spec(
-            GOOD_SPEC.replace(
-                "magnitudes = [1.0]", "bisection = { lo = 0.0, hi = 1.0, tol = 1e-300 }"
-            )
-        ),
-        ["sweep", "spec.toml", "--out", "o"],
         "bisection.tol",
+        GOOD_SPEC.replace("magnitudes = [1.0]", "bisection = { lo = 0.0, hi = 1.0, tol = 1e-300 }"),
     ),
-    (
+    _sweep_case(
         "too many runs",
-        _spec(
-            GOOD_SPEC.replace("directions = 2", "directions = 360").replace(
-                "magnitudes = [1.0]", "magnitudes = [" + ", ".join(str(m) for m in range(40)) + "]"
-            )
-        ),
-        ["sweep", "spec.toml", "--out", "o"],
         "max_runs",
+        GOOD_SPEC.replace("directions = 2", "directions = 360").replace(
+            "magnitudes = [1.0]", "magnitudes = [" + ", ".join(str(m) for m in range(40)) + "]"
+        ),
     ),
-    (
-        "huge seed",
-        _spec(GOOD_SPEC + "jitter = 0.1\nseeds = [0, 99999999999999999]\n"),
-        ["sweep", "spec.toml", "--out", "o"],
-        "seeds[1]",
+    _sweep_case(
+        "huge seed", "seeds[1]", GOOD_SPEC + "jitter = 0.1\nseeds = [0, 99999999999999999]\n"
     ),
-    (
-        "no workers",
-        _spec(GOOD_SPEC),
-        ["sweep", "spec.toml", "--out", "o", "--workers", "0"],
-        "--workers",
-    ),
-    (
-        "a thousand workers",
-        _spec(GOOD_SPEC),
-        ["sweep", "spec.toml", "--out", "o", "--workers", "1000"],
-        "--workers",
-    ),
+    _sweep_case("no workers", "--workers", options=("--workers", "0")),
+    _sweep_case("a thousand workers", "--workers", options=("--workers", "1000")),
     (
         "out is a file",
         lambda d: (_spec(GOOD_SPEC)(d), (d / "o").write_text("x")),
-        ["sweep", "spec.toml", "--out", "o"],
+        SWEEP,
         "is a file",
     ),
-    (
-        "scheduler: malformed",
-        _spec(GOOD_SPEC),
-        ["sweep", "spec.toml", "--out", "o", "--scheduler", "http://127.0.0.1:8786"],
-        "--scheduler",
+    _sweep_case(
+        "scheduler: malformed", "--scheduler", options=("--scheduler", "http://127.0.0.1:8786")
     ),
-    (
-        "scheduler: closed port",
-        _spec(GOOD_SPEC),
-        ["sweep", "spec.toml", "--out", "o", "--scheduler", "tcp://127.0.0.1:1"],
-        "cannot connect",
+    _sweep_case(
+        "scheduler: closed port", "cannot connect", options=("--scheduler", "tcp://127.0.0.1:1")
     ),
     ("plot: not a sweep folder", lambda d: (d / "o").mkdir(), ["plot", "o"], "no sweep results"),
 ]

@@ -1,4 +1,5 @@
 import pytest
+from helpers import walk_scene
 
 from fapa.errors import SceneError
 from fapa.scene import available_scenes, load_scene
@@ -33,15 +34,7 @@ def _write(tmp_path, text):
     return p
 
 
-GOOD_PLAN = """
-[plan]
-generator = "walk"
-waypoints = [[0.0, 0.0], [1.0, 0.0]]
-step_length = 0.25
-step_width = 0.2
-t_ds = 0.4
-t_ss = 0.6
-"""
+GOOD_PLAN = walk_scene(1.0)
 
 
 @pytest.mark.parametrize(
@@ -103,22 +96,7 @@ def test_explicit_footsteps_take_their_height_from_the_terrain(tmp_path, templat
     assert [f.z for f in plan.steps] == [0.1] * 4
 
 
-LONG_WALK = """
-[[blocks]]
-x = 150.0
-y = 0.0
-lx = 302.0
-ly = 3.0
-z = 0.0
-
-[plan]
-generator = "walk"
-waypoints = [[0.0, 0.0], [300.0, 0.0]]
-step_length = 0.25
-step_width = 0.2
-t_ds = 0.4
-t_ss = 0.6
-"""
+LONG_WALK = walk_scene(300.0, block=(150.0, 302.0))
 
 
 def test_a_plan_over_max_footsteps_is_refused_before_it_is_built_unless_the_scene_allows_it(
