@@ -550,7 +550,7 @@ class _Walk:
         for p in self.config.pushes:
             if p.overlap(t - self.params.dt, t) > 0.0:
                 force = self.plant.mass * p.magnitude
-                rr.log_push(t, np.asarray(p.direction), p.magnitude, com, p.duration, force=force)
+                rr.log_push(t, p, com, force=force)
         if k % 10 == 0:
             rr.log_plan(t, self.plan, self.plan.executed(t - self.params.dt), self.adapted)
             rr.log_timing(t, self.candidate, self.plan)

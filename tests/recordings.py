@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from fapa.plan import Plan, walk_plan
+from fapa.sim.push import Push
 from fapa.telemetry import SoleFrame, TickRecord
 from fapa.viz import BodyMesh
 from fapa.viz.recorder import RunRecorder
@@ -117,7 +118,8 @@ def record_small_run(path: Path, full_body: bool = True, **kwargs: object) -> Pa
                     t, names, np.array([tick.com, tick.com]), np.tile([0, 0, 0, 1.0], (2, 1))
                 )
             if k == 20:
-                rec.log_push(t, np.array([0.0, 1.0, 0.0]), 15.6, tick.com, 0.01, force=1400.0)
+                push = Push(t, 15.6, (0.0, 1.0, 0.0), 0.01)
+                rec.log_push(t, push, tick.com, force=1400.0)
             if k % 5 == 0:
                 adapted = None
                 if k >= 25:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import rerun as rr
 
+from fapa.sim.push import Push
 from fapa.viz.sink import RecordingSink
 from fapa.viz.style import ADAPTED, PUSH, PUSH_SCALE, PUSH_SHOW_MIN
 
@@ -28,20 +29,13 @@ class EventLog:
         sink.series("fapa/failures", "FAPA failures", ADAPTED)
         sink.series("fapa/adaptations", "plan adaptations", (255, 170, 60, 255))
 
-    def log_push(
-        self,
-        t: float,
-        direction: np.ndarray,
-        magnitude: float,
-        point: np.ndarray,
-        duration: float,
-        force: float | None = None,
-    ) -> None:
+    def log_push(self, t: float, push: Push, point: np.ndarray, force: float | None = None) -> None:
         """A push at time t [s]: an arrow ending at ``point`` while it acts, and an event.
 
         See :meth:`fapa.viz.recorder.RunRecorder.log_push` for the arguments.
         """
-        d = np.asarray(direction, dtype=float).reshape(3)
+        magnitude, duration = push.magnitude, push.duration
+        d = np.asarray(push.direction, dtype=float).reshape(3)
         key = (float(magnitude), float(duration), tuple(np.round(d, 9)))
         ongoing = key == self._push_key and t < self._push_clear_t
         vector = PUSH_SCALE * float(magnitude) * d

@@ -22,6 +22,7 @@ import rerun as rr
 
 from fapa.errors import InputError
 from fapa.plan import Plan
+from fapa.sim.push import Push
 from fapa.telemetry import TickRecord
 from fapa.viz import BodyMesh
 from fapa.viz.blueprint import run_blueprint
@@ -205,29 +206,19 @@ class RunRecorder:
             return
         self._bodies.add(float(t), names, positions, quaternions_xyzw)
 
-    def log_push(
-        self,
-        t: float,
-        direction: np.ndarray,
-        magnitude: float,
-        point: np.ndarray,
-        duration: float,
-        force: float | None = None,
-    ) -> None:
+    def log_push(self, t: float, push: Push, point: np.ndarray, force: float | None = None) -> None:
         """A push: an arrow ending at ``point`` (the CoM) while it acts, and an event.
 
         May be called on every tick the push acts; the arrow then follows the point.
 
         Args:
             t: time [s].
-            direction: (3,) unit direction (world).
-            magnitude: push acceleration [m/s²].
+            push: the push (its direction, magnitude [m/s²] and duration [s]); the
+                arrow is shown at least :data:`fapa.viz.style.PUSH_SHOW_MIN`.
             point: (3,) where the arrow ends [m] (the CoM).
-            duration: push duration [s]; the arrow is shown at least
-                :data:`fapa.viz.style.PUSH_SHOW_MIN`.
             force: the push as a force [N], if the plant applies one.
         """
-        self._events.log_push(t, direction, magnitude, point, duration, force)
+        self._events.log_push(t, push, point, force)
 
     def log_fapa(self, t: float, solve_ms: float, success: bool, adapted: bool) -> None:
         """One FAPA solve at time t [s]: solve time [ms], cumulative failures and adaptations."""
