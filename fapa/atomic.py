@@ -20,6 +20,7 @@ from types import TracebackType
 
 __all__ = [
     "AtomicPath",
+    "KeptIfComplete",
     "discard_pending",
     "remove_stale",
     "temporaries",
@@ -34,7 +35,24 @@ _PENDING: dict[Path, int] = {}
 """Temporaries of this process not yet committed or discarded (path → pid that made it)."""
 
 
-class AtomicPath:
+class KeptIfComplete:
+    """An output that, as a context manager, is kept when its block ends and discarded
+    when the block raises: leaving calls ``close(ok=<no exception>)``."""
+
+    def close(self, ok: bool = True) -> Path | None:
+        """Keep the output (``ok``) or discard it; returns the path kept, else None."""
+        raise NotImplementedError
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close(ok=exc_type is None)
+
+
+class AtomicPath(KeptIfComplete):
     """A temporary path beside ``path`` that becomes ``path`` on :meth:`commit`.
 
     For writers that open a path themselves (pyarrow, matplotlib, rerun). As a
@@ -71,19 +89,15 @@ class AtomicPath:
         self.tmp.unlink(missing_ok=True)
         _PENDING.pop(self.tmp, None)
 
+    def close(self, ok: bool = True) -> Path | None:
+        """:meth:`commit` (``ok``) or :meth:`discard`; returns ``path`` when committed."""
+        if ok:
+            return self.commit()
+        self.discard()
+        return None
+
     def __enter__(self) -> Path:
         return self.tmp
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.discard()
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> Path:

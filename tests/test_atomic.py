@@ -24,6 +24,17 @@ def test_the_temporary_is_removed_when_the_writer_raises(tmp_path: Path) -> None
     assert list(tmp_path.iterdir()) == []
 
 
+def test_close_commits_when_ok_and_discards_otherwise(tmp_path: Path) -> None:
+    target = tmp_path / "out.txt"
+    kept = AtomicPath(target)
+    kept.tmp.write_text("kept")
+    assert kept.close(ok=True) == target and target.read_text() == "kept"
+    dropped = AtomicPath(target)
+    dropped.tmp.write_text("dropped")
+    assert dropped.close(ok=False) is None and target.read_text() == "kept"
+    assert not atomic.temporaries(tmp_path)
+
+
 def test_an_existing_file_is_replaced_only_when_the_new_one_is_complete(tmp_path: Path) -> None:
     target = tmp_path / "summary.json"
     target.write_text("old")

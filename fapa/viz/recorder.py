@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
 
 import numpy as np
 import rerun as rr
 
+from fapa.atomic import KeptIfComplete
 from fapa.errors import InputError
 from fapa.plan import Plan
 from fapa.sim.push import Push
@@ -61,7 +61,7 @@ def _check(
         raise InputError(f"trail_seconds must be positive or None, got {trail_seconds}")
 
 
-class RunRecorder:
+class RunRecorder(KeptIfComplete):
     """Writes one run to a ``.rrd`` file, cheaply enough to be called at 100 Hz.
 
     Args:
@@ -257,11 +257,3 @@ class RunRecorder:
 
     def __enter__(self) -> RunRecorder:
         return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close(ok=exc_type is None)
