@@ -133,21 +133,31 @@ def test_the_structured_backend_and_proxsuite_give_the_same_solutions(template, 
     assert prox.solve(problem).found
 
 
-def test_a_solution_respects_the_box_and_the_stability_constraint(template, params):
-    rng = np.random.default_rng(11)
+def _solved_random_cases(template, params, seed, count, kick, relax=False):
+    """(problem, result) of ``count`` random cases, each built and solved by IS-MPC."""
+    rng = np.random.default_rng(seed)
     mpc = IsMpc(params)
+    for _ in range(count):
+        plan, t, state = _random_case(rng, template, params, kick=kick)
+        problem = mpc.build(state, plan, t)
+        yield problem, mpc.solve(problem, relax=relax)
+
+
+def _zmp_in_the_box_frame(problem, res):
+    """The predicted ZMPs in the frame of the moving box, asserted within its bounds."""
+    x = res.zmp_prediction - problem.origin
+    x[:, :2] = x[:, :2] @ rotation(problem.yaw)
+    assert np.all(x >= problem.lower - 1e-7) and np.all(x <= problem.upper + 1e-7)
+    return x
+
+
+def test_a_solution_respects_the_box_and_the_stability_constraint(template, params):
     row = stability_row(params)
     checked = 0
-    for _ in range(30):
-        plan, t, state = _random_case(rng, template, params, kick=0.03)
-        problem = mpc.build(state, plan, t)
-        res = mpc.solve(problem)
+    for problem, res in _solved_random_cases(template, params, seed=11, count=30, kick=0.03):
         if not res.found:
             continue
-        # Back to the frame to check the constraints.
-        x = res.zmp_prediction - problem.origin
-        x[:, :2] = x[:, :2] @ rotation(problem.yaw)
-        assert np.all(x >= problem.lower - 1e-7) and np.all(x <= problem.upper + 1e-7)
+        x = _zmp_in_the_box_frame(problem, res)
         lhs = row.w @ (x - problem.x0[:, 2])
         np.testing.assert_allclose(lhs, problem.feasibility.value, atol=1e-8)
         checked += 1
@@ -168,22 +178,16 @@ def test_an_infeasible_problem_is_reported_not_used(template, params):
 
 def test_the_relaxed_solution_keeps_the_zmp_bounds_and_violates_8_least(template, params):
     """With relax, an infeasible QP gives the solution of (8) clipped into the region (9)."""
-    rng = np.random.default_rng(5)
-    mpc = IsMpc(params)
     row = stability_row(params)
     relaxed = 0
-    for _ in range(40):
-        plan, t, state = _random_case(rng, template, params, kick=0.3)
-        problem = mpc.build(state, plan, t)
-        res = mpc.solve(problem, relax=True)
+    cases = _solved_random_cases(template, params, seed=5, count=40, kick=0.3, relax=True)
+    for problem, res in cases:
         if res.found:
             assert not res.relaxed
             continue
         assert res.relaxed and res.usable
         assert res.feasibility.margin < 0  # the original problem's region is reported
-        x = res.zmp_prediction - problem.origin
-        x[:, :2] = x[:, :2] @ rotation(problem.yaw)
-        assert np.all(x >= problem.lower - 1e-7) and np.all(x <= problem.upper + 1e-7)
+        x = _zmp_in_the_box_frame(problem, res)
         # (8) is violated by exactly the distance of its value to the interval (9)
         lhs = row.w @ (x - problem.x0[:, 2])
         f = problem.feasibility
