@@ -1,4 +1,4 @@
-"""Shared fixtures: the template robot and the shipped scenes, built once."""
+"""Shared fixtures: the robots and the shipped scenes, built once."""
 
 from __future__ import annotations
 
@@ -11,6 +11,16 @@ from fapa.scene import load_scene
 @pytest.fixture(scope="session")
 def template() -> RobotParams:
     return load_robot("template")
+
+
+@pytest.fixture(scope="session")
+def talos() -> RobotParams:
+    return load_robot("talos")
+
+
+@pytest.fixture(scope="session")
+def g1() -> RobotParams:
+    return load_robot("g1")
 
 
 @pytest.fixture(scope="session")

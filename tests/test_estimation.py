@@ -3,23 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from fapa.estimation.contact import ContactDetector
 from fapa.estimation.filters import AxisKalman, constant_acceleration, with_disturbance
 from fapa.kinematics import SoleReference, WholeBodyReference
-from fapa.robot import load_robot
 from fapa.run import RunConfig, run
 from fapa.sim.fullbody import FullBodyPlant
 
 LEFT = SoleReference(np.array([0.0, 0.1, 0.0]))
 RIGHT = SoleReference(np.array([0.0, -0.1, 0.0]))
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return load_robot("talos")
 
 
 def test_contact_has_hysteresis():

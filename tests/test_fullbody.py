@@ -10,18 +10,13 @@ from helpers import assert_landed_on_plan, landings
 
 from fapa.errors import InputError
 from fapa.kinematics import SoleReference, WholeBodyReference
-from fapa.robot import GRAVITY, load_robot
+from fapa.robot import GRAVITY
 from fapa.sim.fullbody import FullBodyPlant
 
 WIDTH = 0.2  # distance between the sole centres [m]
 LEFT = SoleReference(np.array([0.0, WIDTH / 2, 0.0]))
 RIGHT = SoleReference(np.array([0.0, -WIDTH / 2, 0.0]))
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return load_robot("talos")
 
 
 def _stand_ref(plant: FullBodyPlant) -> WholeBodyReference:

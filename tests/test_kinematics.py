@@ -16,16 +16,10 @@ from fapa.kinematics import (
     rotation_error,
     yaw_rotation,
 )
-from fapa.robot import load_robot
 from fapa.sim import mjcf
 
 LEFT = SoleReference(np.array([0.0, 0.1, 0.0]))
 RIGHT = SoleReference(np.array([0.0, -0.1, 0.0]))
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return load_robot("talos")
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +35,15 @@ def controller(model, talos):
 @pytest.fixture(scope="module")
 def standing(controller, talos):
     return controller.initial_configuration(LEFT, RIGHT, talos.com_height)
+
+
+def _standing_data(model, standing):
+    """MjData at the standing configuration, its kinematics and subtree CoMs computed."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = standing
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    return data
 
 
 def _random_state(model, rng):
@@ -87,10 +90,7 @@ def test_pinocchio_mass_is_the_robot_mass(controller, talos):
 def test_initial_configuration_puts_the_soles_flat_on_their_targets(
     model, controller, standing, talos
 ):
-    data = mujoco.MjData(model)
-    data.qpos[:] = standing
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
+    data = _standing_data(model, standing)
     for site, ref in ((robot_model.LEFT_SOLE_SITE, LEFT), (robot_model.RIGHT_SOLE_SITE, RIGHT)):
         np.testing.assert_allclose(data.site(site).xpos, ref.position, atol=1e-4)
         assert data.site(site).xmat[8] == pytest.approx(1.0, abs=1e-6)
@@ -108,10 +108,7 @@ def _step(model, q, velocity, dt):
 
 
 def test_one_ik_step_reduces_the_com_and_swing_sole_errors(model, controller, standing):
-    data = mujoco.MjData(model)
-    data.qpos[:] = standing
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
+    data = _standing_data(model, standing)
     com = data.subtree_com[1].copy()
     right = data.site(robot_model.RIGHT_SOLE_SITE).xpos.copy()
     ref = WholeBodyReference(
@@ -132,10 +129,7 @@ def test_one_ik_step_reduces_the_com_and_swing_sole_errors(model, controller, st
 
 
 def test_feed_forward_velocity_moves_the_com(model, controller, standing):
-    data = mujoco.MjData(model)
-    data.qpos[:] = standing
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
+    data = _standing_data(model, standing)
     com = data.subtree_com[1].copy()
     v = np.array([0.1, 0.0, 0.0])
     ref = WholeBodyReference(com=com, com_velocity=v, left=LEFT, right=RIGHT)

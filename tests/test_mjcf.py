@@ -19,11 +19,6 @@ BLOCKS = (Block(1.0, 0.0, 0.4, 1.0, 0.1), Block(1.4, 0.0, 0.4, 1.0, 0.2, 0.3))
 
 
 @pytest.fixture(scope="module")
-def talos():
-    return load_robot("talos")
-
-
-@pytest.fixture(scope="module")
 def model(talos):
     return mjcf.build_model(talos, BLOCKS)
 

@@ -38,11 +38,6 @@ def test_the_full_body_robots_include_talos_and_g1():
 
 
 @pytest.fixture(scope="module")
-def g1():
-    return load_robot("g1")
-
-
-@pytest.fixture(scope="module")
 def g1_model(g1):
     return mjcf.build_model(g1)
 
