@@ -50,19 +50,30 @@ z = 0.0
 """Two platforms 0.8 m apart: wider than any step of either robot."""
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_shipped_scenes_plan_valid_and_fast_enough_to_reach_their_goal(robot_name: str) -> None:
+SHIPPED = [(r, name) for r in ROBOTS for name, _ in available_scenes()]
+"""Every (robot, shipped scene) pair."""
+
+
+def _shipped(robot_name: str, scene_name: str) -> tuple[RobotParams, Scene, World, Plan]:
+    """The robot, the shipped scene, and the world and plan the scene builds for it."""
     robot = load_robot(robot_name)
-    for name, _ in available_scenes():
-        scene = load_scene(name)
-        world, _ = scene.build(robot)
-        x, y = scene.plan["waypoints"][-1]
-        plan = plan_footsteps(world, robot, Pose(0.0, 0.0, 0.0), Pose(x, y))
-        validate_plan(plan, world, robot)
-        mid = 0.5 * (plan.steps[-1].position + plan.steps[-2].position)
-        assert math.hypot(mid[0] - x, mid[1] - y) <= PlannerParams().goal_tolerance
-        # No more footsteps than the walk generator's nominal steps need.
-        assert len(plan.steps) <= math.ceil(math.hypot(x, y) / 0.25) + 4
+    scene = load_scene(scene_name)
+    world, plan = scene.build(robot)
+    return robot, scene, world, plan
+
+
+@pytest.mark.parametrize(("robot_name", "scene_name"), SHIPPED)
+def test_shipped_scenes_plan_valid_and_fast_enough_to_reach_their_goal(
+    robot_name: str, scene_name: str
+) -> None:
+    robot, scene, world, _ = _shipped(robot_name, scene_name)
+    x, y = scene.plan["waypoints"][-1]
+    plan = plan_footsteps(world, robot, Pose(0.0, 0.0, 0.0), Pose(x, y))
+    validate_plan(plan, world, robot)
+    mid = 0.5 * (plan.steps[-1].position + plan.steps[-2].position)
+    assert math.hypot(mid[0] - x, mid[1] - y) <= PlannerParams().goal_tolerance
+    # No more footsteps than the walk generator's nominal steps need.
+    assert len(plan.steps) <= math.ceil(math.hypot(x, y) / 0.25) + 4
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS)
@@ -199,14 +210,11 @@ def _walk(scene: Scene, world: World) -> Plan:
     )
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
-def test_shipped_walk_scenes_are_unchanged(robot_name: str) -> None:
+@pytest.mark.parametrize(("robot_name", "scene_name"), SHIPPED)
+def test_shipped_walk_scenes_are_unchanged(robot_name: str, scene_name: str) -> None:
     """Every footstep of a shipped scene is where the walk generator puts it."""
-    robot = load_robot(robot_name)
-    for name, _ in available_scenes():
-        scene = load_scene(name)
-        world, plan = scene.build(robot)
-        assert plan.steps == _walk(scene, world).steps, name
+    _, scene, world, plan = _shipped(robot_name, scene_name)
+    assert plan.steps == _walk(scene, world).steps
 
 
 def _rotated(name: str, yaw: float) -> Scene:
