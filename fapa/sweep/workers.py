@@ -218,6 +218,11 @@ class RunServer:
             if self.proc.stdout is not None:
                 self.proc.stdout.close()
 
+    def _killed(self, outcome: str, reason: str, wall: float) -> dict[str, Any]:
+        """Kill the process; the result of the run it could not finish (wall time [s])."""
+        self.kill()
+        return _result(outcome, reason, wall, self.name)
+
     def call(self, task: Task) -> dict[str, Any]:
         """Run a task; a result dict whatever happens to the run."""
         t0 = time.monotonic()
@@ -225,12 +230,10 @@ class RunServer:
             _write_frame(self._in, (task.sys_path, task.payload))
             ack = _read_frame(self._out, time.monotonic() + _START_TIMEOUT)
             if ack is None:
-                self.kill()
-                return _result(
+                return self._killed(
                     "error",
                     f"the worker process did not load the run within {_START_TIMEOUT:g} s",
                     time.monotonic() - t0,
-                    self.name,
                 )
             t0 = time.monotonic()
             msg = _read_frame(self._out, t0 + task.time_limit)
@@ -240,20 +243,14 @@ class RunServer:
                 code: int | None = self.proc.wait(timeout=5.0)
             except subprocess.TimeoutExpired:
                 code = None
-            self.kill()
-            return _result(
-                "error",
-                f"the worker process died during the run ({_exit_text(code)})",
-                wall,
-                self.name,
+            return self._killed(
+                "error", f"the worker process died during the run ({_exit_text(code)})", wall
             )
         if msg is None:
-            self.kill()
-            return _result(
+            return self._killed(
                 "timeout",
                 f"no result within the time limit of {task.time_limit:g} s; the run was killed",
                 time.monotonic() - t0,
-                self.name,
             )
         if msg[0] == "ok":
             summary = msg[1]
