@@ -16,7 +16,8 @@ from fapa.sim.sensors import Channel, SensingParams, SensorSuite, sensing_params
 def standing():
     """Talos dropped onto flat ground with its servos holding the initial posture."""
     robot = load_robot("talos")
-    model = mjcf.build_model(robot, [], True, base_position=(0.0, 0.0, 1.08))
+    spec = mjcf.build_spec(robot, [], True, base_position=(0.0, 0.0, 1.08))
+    model = mjcf.compile_model(spec, robot.name)
     data = mujoco.MjData(model)
     data.ctrl[:] = data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]]
     for _ in range(300):

@@ -308,33 +308,35 @@ def build_spec(
 
 
 def build_model(
-    robot: RobotParams,
-    blocks: Iterable[Block] = (),
-    ground: bool = True,
-    base_position: Sequence[float] = (0.0, 0.0, 1.0),
-    base_quat: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+    robot: RobotParams, blocks: Iterable[Block] = (), ground: bool = True
 ) -> mujoco.MjModel:
-    """Compiled MuJoCo model of the robot on the terrain.
+    """Compiled MuJoCo model of the robot on the terrain, its base at the default pose.
 
     Args:
         robot: a full-body robot (with a ``[model]`` table).
         blocks: terrain blocks (see :func:`add_terrain`).
         ground: add a ground plane at z = 0.
-        base_position: initial base position [m] (the free joint's ``qpos0``).
-        base_quat: initial base orientation (w, x, y, z).
 
     Raises:
         RobotError: see :func:`build_robot_spec`; a compile failure.
     """
+    return compile_model(build_spec(robot, blocks, ground), robot.name)
+
+
+def compile_model(spec: mujoco.MjSpec, name: str) -> mujoco.MjModel:
+    """Compile a spec of the robot ``name`` (see :func:`build_spec`), logging its size.
+
+    Raises:
+        RobotError: MuJoCo could not compile it.
+    """
     start = time.perf_counter()
-    spec = build_spec(robot, blocks, ground, base_position, base_quat)
     try:
         model = spec.compile()
     except ValueError as exc:
-        raise RobotError(f"MuJoCo could not compile the {robot.name} model: {exc}") from exc
+        raise RobotError(f"MuJoCo could not compile the {name} model: {exc}") from exc
     log.info(
         "MuJoCo model of %s: nq %d, nv %d, nu %d, %d bodies, %d geoms, built in %.2f s",
-        robot.name,
+        name,
         model.nq,
         model.nv,
         model.nu,
