@@ -178,6 +178,13 @@ class _Stairs(_Kind):
     }
 
 
+def _with_defaults(
+    params: dict[str, tuple[float, str]], **defaults: float
+) -> dict[str, tuple[float, str]]:
+    """``params`` with some defaults changed, their descriptions kept."""
+    return {k: (defaults.get(k, default), doc) for k, (default, doc) in params.items()}
+
+
 class StairsUp(_Stairs):
     name = "stairs-up"
     description = "a straight staircase up, landings at both ends"
@@ -218,9 +225,7 @@ class TurningStairs(_Stairs):
     name = "turning-stairs"
     description = "a staircase up that turns by `turn` per stair, left or right (seeded)"
     params: ClassVar[dict[str, tuple[float, str]]] = {
-        **_Stairs.params,
-        "count": (6, "number of stairs"),
-        "depth": (0.5, "nominal depth of a tread [m]"),
+        **_with_defaults(_Stairs.params, count=6, depth=0.5),
         "turn": (0.12, "heading change per stair [rad]"),
     }
 
