@@ -112,10 +112,7 @@ class Fapa(abc.ABC):
         """Adapt the subplan at time t [s]; never raises on solver failure.
 
         Args:
-            state: measured LIP state (world frame).
-            plan: the current plan (after previous overrides).
-            candidate: the candidate plan (same footstep count and sides).
-            t: time t_k [s].
+            state, plan, candidate, t: as for :meth:`build`.
             deadline: no NLP solve starts after this ``time.perf_counter()`` [s].
 
         Raises:
