@@ -4,6 +4,12 @@ from __future__ import annotations
 
 Rgba = tuple[int, int, int, int]
 
+
+def _palette(alpha: int, *rgb: tuple[int, int, int]) -> tuple[Rgba, ...]:
+    """Colours of one opacity."""
+    return tuple((r, g, b, alpha) for r, g, b in rgb)
+
+
 CANDIDATE: Rgba = (60, 180, 75, 170)
 EXECUTED: Rgba = (150, 150, 150, 235)
 ADAPTED: Rgba = (230, 40, 40, 255)
@@ -12,13 +18,10 @@ DOUBLE_SUPPORT: Rgba = (60, 180, 75, 255)
 SINGLE_SUPPORT: Rgba = (50, 110, 230, 255)
 STANDING: Rgba = (120, 120, 120, 255)
 BLOCK: Rgba = (170, 150, 125, 70)
-PATCH_PALETTE: tuple[Rgba, ...] = (
-    (230, 200, 120, 150),
-    (225, 150, 85, 150),
-    (180, 140, 215, 150),
-    (95, 195, 195, 150),
-    (215, 125, 165, 150),
+PATCH_PALETTE = _palette(
+    150, (230, 200, 120), (225, 150, 85), (180, 140, 215), (95, 195, 195), (215, 125, 165)
 )
+"""Patch fills, by height level (translucent)."""
 COM: Rgba = (255, 255, 255, 255)
 COM_REFERENCE: Rgba = (255, 220, 120, 255)
 ZMP: Rgba = (255, 60, 200, 255)
@@ -26,13 +29,10 @@ CAPTURE_POINT: Rgba = (0, 220, 255, 255)
 MOVING_BOX: Rgba = (255, 200, 0, 255)
 SOLE: dict[str, Rgba] = {"left": (120, 180, 255, 220), "right": (255, 160, 80, 220)}
 PUSH: Rgba = (255, 80, 30, 255)
-TRACKING_PALETTE: tuple[Rgba, ...] = (
-    (255, 220, 120, 255),
-    (120, 220, 255, 255),
-    (255, 130, 200, 255),
-    (170, 255, 140, 255),
-    (200, 170, 255, 255),
+TRACKING_PALETTE = _palette(
+    255, (255, 220, 120), (120, 220, 255), (255, 130, 200), (170, 255, 140), (200, 170, 255)
 )
+"""Colours of the tracked quantities, in turn."""
 
 FOOTSTEP_HALF_THICKNESS = 0.002
 """Half thickness of a drawn footstep [m]."""
