@@ -49,6 +49,46 @@ _FORCE_AT = (40, 43)  # per side: arrow origin x, y, z
 _WIDTH = 46
 
 
+class ComTrail:
+    """The CoM trail: a sample every ``every`` recorded ticks; at each sample the trail
+    is redrawn over the last ``seconds`` [s] (None: the whole trajectory)."""
+
+    def __init__(self, every: int, seconds: float | None) -> None:
+        self.every = every
+        self.seconds = seconds
+        self._points = np.empty((256, 3))
+        self._times = np.empty(256)
+        self._n = 0
+        self._samples: list[tuple[float, int]] = []
+
+    def sample(self, t: float, com: np.ndarray) -> None:
+        """Add the CoM (3,) [m] at time t [s]."""
+        if self._n == len(self._points):
+            self._points = np.concatenate([self._points, np.empty_like(self._points)])
+            self._times = np.concatenate([self._times, np.empty_like(self._times)])
+        self._points[self._n] = com
+        self._times[self._n] = t
+        self._n += 1
+        self._samples.append((t, self._n))
+
+    @property
+    def pending(self) -> bool:
+        """Whether samples were added since the last :meth:`take`."""
+        return bool(self._samples)
+
+    def take(self) -> tuple[list[float], list[np.ndarray]]:
+        """The time [s] and the strip (k, 3) [m] of each sample since the last call."""
+        strips = []
+        for t, count in self._samples:
+            lo = 0
+            if self.seconds is not None:
+                lo = int(np.searchsorted(self._times[:count], t - self.seconds))
+            strips.append(self._points[lo:count].copy())
+        times = [t for t, _ in self._samples]
+        self._samples.clear()
+        return times, strips
+
+
 def _fill_row(r: np.ndarray, tick: TickRecord) -> None:
     """The tick's numbers into a buffer row (NaN where the tick has none)."""
     r.fill(np.nan)
@@ -110,19 +150,13 @@ class TickLog:
         self._timing = timing
         self._bodies = bodies
         self._decimate = decimate
-        self._cap = capacity
-        self._trail_every = trail_every
-        self._trail_seconds = trail_seconds
         self._rows = np.full((capacity, _WIDTH), np.nan)
         self._n = 0
         self._calls = 0
         self._recorded = 0
         self._pred: list[np.ndarray | None] = []
         self._track: dict[str, list[tuple[float, float]]] = {}
-        self._trail = np.empty((256, 3))
-        self._trail_t = np.empty(256)
-        self._trail_n = 0
-        self._trail_rows: list[tuple[float, int]] = []
+        self._trail = ComTrail(trail_every, trail_seconds)
         self._log_styles(half_sole)
 
     def _log_styles(self, half_sole: tuple[float, float]) -> None:
@@ -178,25 +212,16 @@ class TickLog:
                 series = self._track[name] = []
                 self._sink.series(f"tracking/{entity_part(name)}", f"{name} [m]", color)
             series.append((t, float(value)))
-        if self._recorded % self._trail_every == 0:
-            self._sample_trail(t, tick.com)
+        if self._recorded % self._trail.every == 0:
+            self._trail.sample(t, tick.com)
         if t >= self._timing.next_change_t - 1e-9:
             self._timing.advance(t)
         self._recorded += 1
         self._n += 1
         if tick.body_positions is not None and tick.body_quaternions is not None:
             self._bodies.log_tick_poses(t, tick.body_positions, tick.body_quaternions)
-        if self._n == self._cap:
+        if self._n == len(self._rows):
             self.flush()
-
-    def _sample_trail(self, t: float, com: np.ndarray) -> None:
-        if self._trail_n == len(self._trail):
-            self._trail = np.concatenate([self._trail, np.empty_like(self._trail)])
-            self._trail_t = np.concatenate([self._trail_t, np.empty_like(self._trail_t)])
-        self._trail[self._trail_n] = com
-        self._trail_t[self._trail_n] = t
-        self._trail_n += 1
-        self._trail_rows.append((t, self._trail_n))
 
     def flush(self) -> None:
         """Send the buffered ticks (and the timing changes they passed)."""
@@ -226,7 +251,7 @@ class TickLog:
                     rr.Scalars.columns(scalars=arr[:, 1]),
                 )
                 series.clear()
-        if self._trail_rows:
+        if self._trail.pending:
             self._flush_trail()
         self._timing.flush()
         self._n = 0
@@ -295,13 +320,6 @@ class TickLog:
         self._sink.send(f"robot/contact_forces/{side}", times, cols)
 
     def _flush_trail(self) -> None:
-        strips = []
-        for t, count in self._trail_rows:
-            lo = 0
-            if self._trail_seconds is not None:
-                lo = int(np.searchsorted(self._trail_t[:count], t - self._trail_seconds))
-            strips.append(self._trail[lo:count].copy())
-        times = [r[0] for r in self._trail_rows]
+        times, strips = self._trail.take()
         self._sink.send("robot/com_trail", times, rr.LineStrips3D.columns(strips=strips))
         self._timing.log_cursor(times)
-        self._trail_rows.clear()
