@@ -31,7 +31,7 @@ from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
 from fapa.errors import FapaError, InputError
 from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolver
 from fapa.plan import Plan
-from fapa.planner.replan import Replanner
+from fapa.planner.replan import Replanner, ReplanParams
 from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import Scene, load_scene
 from fapa.sim.plant import Command, Plant, make_plant
@@ -75,6 +75,8 @@ class RunConfig:
             the least-violation solution is applied and physics decides.
         replan: on a scene planned to a goal (``generator = "planner"``), replan
             on-line when FAPA fails or the plan strays from the candidate.
+        replan_budget_ms: wall-time limit of one replanning search [ms] (``inf``:
+            none; the search's expansion limit still bounds it).
         connect: stream the run live to the rerun viewer or server at this
             gRPC URL (``rerun+http://HOST:PORT/proxy``), beside ``rrd``.
     """
@@ -94,6 +96,7 @@ class RunConfig:
     seed: int = 0
     stop_on_infeasible: bool | None = None
     replan: bool = True
+    replan_budget_ms: float = 1e3 * ReplanParams().time_limit
     connect: str | None = None
 
     @property
@@ -191,6 +194,7 @@ def check_config(config: RunConfig) -> None:
     if config.duration is not None:
         checks.number(config.duration, "duration", MIN_DURATION, checks.MAX_SIM_TIME)
     checks.integer(config.seed, "seed", 0, MAX_SEED)
+    ReplanParams(time_limit=config.replan_budget_ms / 1e3)  # refuses a bad budget
     robot = resolve_robot(config)
     if config.plant != "template":
         _check_full_body(robot)
@@ -326,7 +330,8 @@ def _run(
             recorder.log_robot_meshes(meshes)
     walk = _Walk(config, robot, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
     if config.replan and adaptation is not None:
-        walk.replanner = scene.replanner(world, robot)
+        replan = ReplanParams(time_limit=config.replan_budget_ms / 1e3)
+        walk.replanner = scene.replanner(world, robot, replan)
     end_time = config.duration if config.duration is not None else plan.duration
     n_ticks = math.floor(end_time / params.dt + 1e-9)
     wall0 = time.perf_counter()

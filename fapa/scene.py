@@ -43,7 +43,7 @@ from fapa.checks import WORLD_EXTENT
 from fapa.errors import FapaError, InputError, SceneError
 from fapa.plan import Footstep, Plan, validate_plan, walk_plan
 from fapa.planner import snap_walk
-from fapa.planner.replan import Replanner
+from fapa.planner.replan import Replanner, ReplanParams
 from fapa.planner.table import plan_from_table, replanner_from_table
 from fapa.resources import scenes_dir
 from fapa.robot import RobotParams
@@ -121,11 +121,13 @@ class Scene:
         validate_plan(plan, world, robot)
         return world, plan
 
-    def replanner(self, world: World, robot: RobotParams) -> Replanner | None:
+    def replanner(
+        self, world: World, robot: RobotParams, params: ReplanParams | None = None
+    ) -> Replanner | None:
         """The on-line replanner toward the scene's goal (planner scenes only, else None)."""
         if self.plan.get("generator") != "planner":
             return None
-        return replanner_from_table(self.plan, f"{self.path.name} [plan]", world, robot)
+        return replanner_from_table(self.plan, f"{self.path.name} [plan]", world, robot, params)
 
     def _plan(self, world: World, robot: RobotParams) -> Plan:
         where = f"{self.path.name} [plan]"

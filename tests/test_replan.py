@@ -74,3 +74,11 @@ def test_replanning_triggers_on_a_fapa_failure_and_the_run_goes_on(stairs, monke
     # without replanning the same failure changes nothing: no replanner at all
     s0 = run(dataclasses.replace(config, replan=False)).summary
     assert s0["planner"] is None and s0["outcome"] == "completed"
+
+
+def test_a_replanning_budget_that_is_not_positive_is_refused_before_the_run():
+    from fapa.errors import InputError
+
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="replanning time limit must be positive"):
+            run(RunConfig(replan_budget_ms=bad))

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fapa.errors import PlanError
+from fapa.errors import InputError, PlanError
 from fapa.plan import Plan, validate_plan
 from fapa.planner.params import Pose
 from fapa.planner.search import FootstepPlanner
@@ -36,6 +36,12 @@ class ReplanParams:
     deviation: float = 0.05
     time_limit: float = 0.05
     cooldown: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.time_limit > 0.0:  # also NaN
+            raise InputError(
+                f"replanning time limit must be positive [s] (or inf), got {self.time_limit}"
+            )
 
 
 @dataclass

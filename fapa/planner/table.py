@@ -19,7 +19,7 @@ from typing import Any, get_args
 from fapa.errors import SceneError
 from fapa.plan import Plan, Side
 from fapa.planner.params import PlannerParams, Pose
-from fapa.planner.replan import Replanner
+from fapa.planner.replan import Replanner, ReplanParams
 from fapa.planner.search import FootstepPlanner
 from fapa.robot import RobotParams
 from fapa.world import World
@@ -45,11 +45,15 @@ def plan_from_table(table: dict[str, Any], where: str, world: World, robot: Robo
 
 
 def replanner_from_table(
-    table: dict[str, Any], where: str, world: World, robot: RobotParams
+    table: dict[str, Any],
+    where: str,
+    world: World,
+    robot: RobotParams,
+    params: ReplanParams | None = None,
 ) -> Replanner:
     """The on-line replanner toward the table's goal (see :mod:`fapa.planner.replan`)."""
     planner, _, goal, via = _parse(table, where, world, robot)
-    return Replanner(planner, goal, via)
+    return Replanner(planner, goal, via, params if params is not None else ReplanParams())
 
 
 def _parse(
