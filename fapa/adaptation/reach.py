@@ -105,8 +105,10 @@ class Reach:
                 m = np.ones((1, len(ks)), dtype=bool)
             elif prev.point is not None:
                 m = self._from_point(prev, ks, sides[i + 1])[None, :]
-            else:
+            elif prev.patches:
                 m = np.stack([self._from_patch(prev, a, ks, sides[i + 1]) for a in prev.patches])
+            else:  # the previous footstep has no option left: neither has this one
+                m = np.zeros((0, len(ks)), dtype=bool)
             keep = np.any(m, axis=0)
             out.append([int(k) for k in ks[keep]])
             if i:

@@ -59,3 +59,19 @@ def test_completions_count_the_reachable_assignments(template, params, stone_wor
         for b in np.flatnonzero(reach.links[0][a]):
             count += int(np.sum(reach.links[1][b]))
     assert reach.completions()[0].sum() == count > 0
+
+
+def test_a_footstep_left_without_options_leaves_none_to_the_footsteps_after_it(
+    template, params, stone_world
+):
+    world, plan, traj = stone_world
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    t, st = traj[451]
+    problem = branch.build(st, plan, plan, t)
+    options = branch.options(problem)
+    i = next(i for i in range(len(options) - 1) if not problem.fixed[i])
+    # only the patch farthest from the current footstep: out of reach
+    far = np.linalg.norm(branch.reach.centres - problem.current[0, :2], axis=1)
+    options[i] = [int(np.argmax(far))]
+    reach = branch.reach.filter(problem, options)
+    assert all(not o for o in reach.options[i:])
