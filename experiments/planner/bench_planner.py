@@ -8,7 +8,8 @@ It also times the shipped scenes (goal: the walk's last waypoint) and a 10 m
 × 4 m field of random heights, then runs the template plant with F-FAPA and no
 push on the first planned worlds of each kind (and, with --talos-runs, the
 full-body Talos) and reports the fraction that completes. Writes the tables
-to ``results.md`` beside this file (or --out).
+to ``results.md`` beside this file (or --out), keeping its last section,
+"On-line replanning", which ``replan_case.py`` writes.
 
     python experiments/planner/bench_planner.py [--seeds 100] [--runs 10] [--talos-runs 0]
 
@@ -26,6 +27,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fapa import atomic
 from fapa.errors import FapaError, NoPlanError, PlanError
 from fapa.plan import Plan, validate_plan
 from fapa.planner import FootstepPlanner, PlannerParams, Pose
@@ -36,6 +38,9 @@ from fapa.world import World, build_world
 from fapa.worlds import KINDS, GeneratedWorld, generate, write_scene
 
 ROBOTS = ("template", "talos")
+
+KEPT_SECTION = "## On-line replanning"
+"""The section of the results that ``replan_case.py`` writes (kept, at the end)."""
 
 BIG_WORLD = {"count": 17, "rows": 8}
 """random-heights parameters of the 10 m × 4 m world (17 × 8 cells of 0.5 m and two landings)."""
@@ -179,7 +184,9 @@ def main() -> None:
                 lines += _running(plant, count, planned.get(plant, {}), Path(tmp))
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     lines += [f"Load average at the end (1, 5, 15 min): {load} on {os.cpu_count()} cores."]
-    args.out.write_text("\n".join(lines) + "\n")
+    old = args.out.read_text() if args.out.exists() else ""
+    kept = old[old.index(KEPT_SECTION) :] if KEPT_SECTION in old else ""
+    atomic.write_text(args.out, "\n".join(lines) + "\n" + ("\n" + kept if kept else ""))
     print(f"results: {args.out}")
 
 
