@@ -97,9 +97,8 @@ def run_case(scene: str, push: Push, adapt: str, budget_ms: float) -> tuple[Outc
         fapa_budget_ms=budget_ms,
         replan_budget_ms=budget_ms,
     )
-    return tuple(  # type: ignore[return-value]
-        Outcome(on, run(replace(config, replan=on), keep_ticks=True)) for on in (False, True)
-    )
+    off = Outcome(False, run(replace(config, replan=False), keep_ticks=True))
+    return off, Outcome(True, run(replace(config, replan=True), keep_ticks=True))
 
 
 def _rectangle(x: float, y: float, lx: float, ly: float, yaw: float) -> np.ndarray:
