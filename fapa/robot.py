@@ -66,6 +66,9 @@ class RobotParams:
             (right) footstep; mirrored in y for a right footstep.
         bounds: height, yaw and timing bounds.
         swing_height: apex height of the swing foot above the higher end point [m].
+        swing_lift: fraction of a height-changing single support the swing sole
+            rises (or descends) without moving horizontally (``[gait] swing_lift``,
+            optional; :data:`fapa.swing.LIFT_FRACTION` by default) [-].
         mass: total mass [kg] (1 for the template: pushes are accelerations).
         zmp_box: size (d_x, d_y, d_z) [m] of IS-MPC's moving box, the region of the
             ZMP around the support foot's centre (``[gait] zmp_box``, optional; the
@@ -81,6 +84,7 @@ class RobotParams:
     kinematic_region: np.ndarray
     bounds: GaitBounds = field(default_factory=GaitBounds)
     swing_height: float = 0.05
+    swing_lift: float = 0.25
     mass: float = 1.0
     zmp_box: tuple[float, float, float] = PAPER_ZMP_BOX
     extra: dict[str, Any] = field(default_factory=dict)
@@ -143,6 +147,7 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "width": (0.01, 1.0, False),
     "com_height": (0.1, 3.0, False),
     "swing_height": (0.0, 0.5, False),
+    "swing_lift": (0.0, 0.5, False),
     "dz_min": (-1.0, 1.0, False),
     "dz_max": (-1.0, 1.0, False),
     "dtheta_min": (-math.pi, math.pi, False),
@@ -259,7 +264,10 @@ def load_robot(name: str) -> RobotParams:
     data, _ = checks.read_toml(path, "robot file", RobotError)
     checks.known_fields(data, _TOP_FIELDS, where, RobotError)
     gait = _section(
-        data, "gait", where, {"com_height", "swing_height", "kinematic_region", "bounds", "zmp_box"}
+        data,
+        "gait",
+        where,
+        {"com_height", "swing_height", "swing_lift", "kinematic_region", "bounds", "zmp_box"},
     )
     foot = _section(data, "foot", where, {"length", "width"})
     for key in ("controller", "estimator", "stabilizer", "sensing", "model"):
@@ -282,6 +290,7 @@ def load_robot(name: str) -> RobotParams:
         kinematic_region=_region(gait["kinematic_region"], f"{where} [gait] kinematic_region"),
         bounds=_bounds(gait, where),
         swing_height=_num(gait, "swing_height", f"{where} [gait]", 0.05),
+        swing_lift=_num(gait, "swing_lift", f"{where} [gait]", 0.25),
         mass=_num(data, "mass", where, 1.0),
         zmp_box=_zmp_box(gait.get("zmp_box", PAPER_ZMP_BOX), (length, width), f"{where} [gait]"),
         extra=rest,

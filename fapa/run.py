@@ -37,7 +37,6 @@ from fapa.scene import Scene, load_scene
 from fapa.sim.plant import Command, Plant, make_plant
 from fapa.sim.push import Push
 from fapa.sim.sensors import SENSINGS, Sensing
-from fapa.stabilizer import gait_state
 from fapa.swing import FootReferences
 from fapa.telemetry import SoleFrame, TickRecord
 from fapa.world import World
@@ -402,7 +401,7 @@ class _Walk:
         self.stabilizer = plant.stabilizer(params.eta, params.dt)
         com0, _ = plant.measure_com()
         self.reference = LipState(com0, np.zeros(3), plan.anchor(0).copy())
-        self.feet = FootReferences(plan, robot.swing_height)
+        self.feet = FootReferences(plan, robot.swing_height, robot.swing_lift)
         self.relax = not config.stops_on_infeasible
         self.outcome, self.reason = "completed", ""
         self.solve_ms: list[float] = []
@@ -422,7 +421,7 @@ class _Walk:
         dt = self.params.dt
         com, vel = self.plant.measure_com()
         reference = self.stabilizer.reference(self.reference, com, vel, self._pushed)
-        state = gait_state(com, vel, reference)
+        state = self.stabilizer.gait_state(com, vel, reference)
         t0 = time.perf_counter()
         problem = self.mpc.build(state, self.plan, t)
         self.split["mpc"] += time.perf_counter() - t0

@@ -1,6 +1,7 @@
 """Stabilizer between IS-MPC and the kinematic controller: the reference pendulum the body tracks.
 
-IS-MPC and FAPA run on the estimated CoM state (:func:`gait_state`). The
+IS-MPC and FAPA run on the estimated CoM state by default
+(:meth:`Stabilizer.gait_state`). The
 kinematic controller of a position-controlled robot cannot be handed that
 estimate as its CoM reference: the commanded CoM velocity would then be the
 measured one plus the MPC's correction, a unit-gain loop through the lag of
@@ -14,17 +15,22 @@ state itself (:class:`Passthrough`).
 
 The vertical CoM of a position-controlled robot is the kinematic controller's
 to track: IS-MPC's z axis starts from the reference, the horizontal axes from
-the estimate.
+the estimate, or (``estimate_share`` < 1) from the reference moved that share
+of the way to the estimate. At 0 IS-MPC plans from the reference pendulum,
+which follows the estimate at ``dcm_gain``, within ``dcm_bound`` of its
+capture point, and takes a push in at once: a transient the body's own
+dynamics cause and recover from (the swing leg's reaction on a small sole)
+is then not fed back through IS-MPC at full gain.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
 
-from fapa.errors import InputError
+from fapa.errors import InputError, RobotError
 from fapa.mpc import LipState
 from fapa.tables import positive_fields, robot_table
 
@@ -45,6 +51,10 @@ class Stabilizer(Protocol):
         """
         ...
 
+    def gait_state(self, com: np.ndarray, velocity: np.ndarray, reference: LipState) -> LipState:
+        """The state IS-MPC and FAPA start from, given the estimate and this tick's reference."""
+        ...
+
 
 @dataclass(frozen=True)
 class Passthrough:
@@ -54,6 +64,9 @@ class Passthrough:
         self, predicted: LipState, com: np.ndarray, velocity: np.ndarray, pushed: np.ndarray
     ) -> LipState:
         return LipState(np.array(com, float), np.array(velocity, float), predicted.zmp.copy())
+
+    def gait_state(self, com: np.ndarray, velocity: np.ndarray, reference: LipState) -> LipState:
+        return gait_state(com, velocity, reference)
 
 
 @dataclass(frozen=True)
@@ -66,20 +79,31 @@ class StabilizerGains:
             estimated capture point [m].
         push_threshold: horizontal CoM velocity change per tick, unexplained by
             the contact forces, that counts as a push [m/s].
+        estimate_share: share of the way from the reference to the estimate,
+            horizontally, of the state IS-MPC and FAPA start from [-], in [0, 1]
+            (1: the estimate; 0: the reference pendulum; module docstring).
     """
 
     dcm_gain: float = 5.0
     dcm_bound: float = 0.02
     push_threshold: float = 0.02
+    estimate_share: float = 1.0
 
 
 def stabilizer_gains(robot_extra: dict[str, Any], robot_name: str) -> StabilizerGains:
     """The stabilizer gains of a robot from its ``robot.toml`` (defaults where absent).
 
     Raises:
-        RobotError: an unknown field or a value that is not a finite number > 0.
+        RobotError: an unknown field, a gain that is not a finite number > 0, or
+            an ``estimate_share`` outside [0, 1].
     """
-    return positive_fields(StabilizerGains, *robot_table(robot_extra, "stabilizer", robot_name))
+    table, where = robot_table(robot_extra, "stabilizer", robot_name)
+    table = dict(table)
+    share = table.pop("estimate_share", 1.0)
+    gains = positive_fields(StabilizerGains, table, where)
+    if isinstance(share, bool) or not isinstance(share, int | float) or not 0.0 <= share <= 1.0:
+        raise RobotError(f"{where}.estimate_share: expected a number in [0, 1], got {share!r}")
+    return replace(gains, estimate_share=float(share))
 
 
 @dataclass(frozen=True)
@@ -127,6 +151,16 @@ class DcmStabilizer:
             c[:2] = com[:2] + keep * (c[:2] - com[:2])
             v[:2] = velocity[:2] + keep * (v[:2] - velocity[:2])
         return LipState(c, v, predicted.zmp.copy())
+
+    def gait_state(self, com: np.ndarray, velocity: np.ndarray, reference: LipState) -> LipState:
+        share = self.gains.estimate_share
+        if share == 1.0:  # the estimate itself (exactly)
+            return gait_state(com, velocity, reference)
+        com = reference.com + share * (np.asarray(com, dtype=float) - reference.com)
+        velocity = reference.com_velocity + share * (
+            np.asarray(velocity, dtype=float) - reference.com_velocity
+        )
+        return gait_state(com, velocity, reference)
 
 
 def gait_state(com: np.ndarray, velocity: np.ndarray, reference: LipState) -> LipState:

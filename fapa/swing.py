@@ -6,11 +6,14 @@ is re-planned every tick from the current reference (position, velocity,
 acceleration) to the target with zero end velocity and acceleration, so a
 target moved by FAPA during the swing bends the path without a jump. The
 height follows a smooth bump whose apex is ``swing_height`` above the higher
-end point. When the swing goes up, the sole first rises for ``LIFT_FRACTION``
-of the single support, then moves: lifting off close to the riser of a higher
+end point. When the swing goes up, the sole first rises for a ``lift``
+fraction of the single support (default :data:`LIFT_FRACTION`, a robot's
+``[gait] swing_lift``), then moves: lifting off close to the riser of a higher
 footstep, the toe would otherwise strike it. When it goes down, it mirrors
-that: the horizontal motion ends ``LIFT_FRACTION`` before touchdown and the
-sole then descends, so the heel clears the edge it steps down from.
+that: the horizontal motion ends that fraction before touchdown and the sole
+then descends, so the heel clears the edge it steps down from. With ``lift``
+0 the sole moves at once and the terrain clearance of the full-body plant
+(:mod:`fapa.sim.clearance`) alone keeps the toe off a riser.
 """
 
 from __future__ import annotations
@@ -106,6 +109,7 @@ def swing_step(
     elapsed: float,
     duration: float,
     dt: float,
+    lift: float = LIFT_FRACTION,
 ) -> SwingState:
     """The swing reference one tick ``dt`` later.
 
@@ -118,11 +122,13 @@ def swing_step(
         elapsed: time since the swing started, at the current tick [s].
         duration: single support duration T_ss [s].
         dt: tick [s].
+        lift: fraction of a height-changing swing spent rising (going up) or
+            descending (going down) without moving horizontally [-].
     """
     remaining = duration - elapsed
     s = (elapsed + dt) / max(duration, 1e-9)
     z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)
-    if float(target[2]) > lift_off_z + 1e-6 and s <= LIFT_FRACTION:
+    if float(target[2]) > lift_off_z + 1e-6 and s <= lift:
         return SwingState(
             position=np.array([current.position[0], current.position[1], z]),
             velocity=np.array([0.0, 0.0, vz]),
@@ -130,7 +136,7 @@ def swing_step(
             yaw=current.yaw,
         )
     if float(target[2]) < lift_off_z - 1e-6:
-        remaining -= LIFT_FRACTION * duration  # arrive above the target, then descend
+        remaining -= lift * duration  # arrive above the target, then descend
     pxy, vxy, axy = _quintic_step(
         current.position[:2],
         current.velocity[:2],
@@ -163,10 +169,12 @@ class FootReferences:
     Args:
         plan: the plan at the start (its first two footsteps are the initial soles).
         swing_height: apex of the swing above the higher end point [m].
+        lift: see :func:`swing_step`.
     """
 
-    def __init__(self, plan: Plan, swing_height: float) -> None:
+    def __init__(self, plan: Plan, swing_height: float, lift: float = LIFT_FRACTION) -> None:
         self.swing_height = swing_height
+        self.lift = lift
         self.feet = {f.side: SwingState.at_rest(f.position, f.theta) for f in plan.steps[:2]}
         self._from_z = 0.0
 
@@ -192,6 +200,7 @@ class FootReferences:
             max(elapsed, 0.0),
             support.t_ss,
             dt,
+            self.lift,
         )
         self.feet[support.side] = SwingState.at_rest(support.position, support.theta)
         return support.side

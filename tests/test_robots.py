@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers import assert_landed_on_plan, landings
+from helpers import assert_landed_on_plan
 
 from fapa import robot_model
 from fapa.errors import InputError, PlanError, RobotError
@@ -203,11 +203,22 @@ def test_the_robot_walks_a_few_steps_on_empty_and_lands_on_the_plan(name):
 
 
 @pytest.mark.parametrize("name", FULL_BODY)
-def test_the_robot_steps_up_onto_the_platform_and_lands_on_the_plan(name):
-    result = run(RunConfig(scene="two-patches", plant=name, duration=5.5), keep_ticks=True)
+def test_the_robot_walks_two_patches_up_the_step_to_the_end_and_lands_on_the_plan(name):
+    """The whole of ``two-patches`` (noisy sensors, seed 0): the step up and the walk after it."""
+    result = run(RunConfig(scene="two-patches", plant=name), keep_ticks=True)
     s = result.summary
     assert s["outcome"] == "completed", s["reason"]
+    assert s["t_end"] == pytest.approx(result.plan.duration, abs=0.011)  # ran to the plan's end
     plan = result.plan
-    up = next(j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0)
-    assert len(landings(result)) > up - 2  # the first footstep up has landed
-    assert_landed_on_plan(result, at_least=up - 1)
+    up = [j for j in range(2, len(plan.steps)) if plan.steps[j].position[2] > 0.0]
+    assert len(up) >= 2  # both feet step up
+    assert s["steps_taken"] == s["steps_planned"]
+    assert_landed_on_plan(result, at_least=len(plan.steps) - 2)
+
+
+def test_the_swing_lift_is_the_robots_own_and_the_swing_modules_by_default(g1):
+    from fapa.swing import LIFT_FRACTION
+
+    assert g1.swing_lift == 0.0  # robots/g1/robot.toml [gait] swing_lift
+    for name in ("talos", "template"):  # no [gait] swing_lift: the default
+        assert load_robot(name).swing_lift == LIFT_FRACTION

@@ -138,3 +138,26 @@ def test_bad_parameters_are_refused(eta, gain, match):
 def test_bad_robot_tables_name_the_field(table, match):
     with pytest.raises(RobotError, match=match):
         stabilizer_gains({"stabilizer": table}, "talos")
+
+
+@pytest.mark.parametrize("share", [0.0, 0.25, 1.0])
+def test_the_dcm_gait_state_is_the_reference_moved_its_estimate_share_to_the_estimate(share):
+    ref = _state()
+    com, vel = np.array([0.3, 0.2, 0.7]), np.array([0.1, -0.1, 0.4])
+    stab = DcmStabilizer(ETA, StabilizerGains(estimate_share=share), DT)
+    s = stab.gait_state(com, vel, ref)
+    np.testing.assert_allclose(s.com[:2], ref.com[:2] + share * (com - ref.com)[:2])
+    np.testing.assert_allclose(
+        s.com_velocity[:2], (ref.com_velocity + share * (vel - ref.com_velocity))[:2]
+    )
+    assert s.com[2] == ref.com[2] and s.com_velocity[2] == ref.com_velocity[2]
+    default = DcmStabilizer(ETA, StabilizerGains(), DT).gait_state(com, vel, ref)
+    np.testing.assert_array_equal(default.com, gait_state(com, vel, ref).com)  # the estimate
+
+
+def test_the_estimate_share_is_read_in_zero_to_one():
+    assert stabilizer_gains({"stabilizer": {"estimate_share": 0}}, "g1").estimate_share == 0.0
+    assert stabilizer_gains({}, "talos").estimate_share == 1.0
+    for bad in (-0.1, 1.5, "x", True):
+        with pytest.raises(RobotError, match=r"estimate_share: expected a number in \[0, 1\]"):
+            stabilizer_gains({"stabilizer": {"estimate_share": bad}}, "g1")

@@ -45,3 +45,16 @@ def test_stepping_down_the_sole_arrives_above_the_target_before_it_descends():
             # below the height it left from, it is already over the lower footstep
             assert s.position[0] == pytest.approx(0.5, abs=1e-9)
     np.testing.assert_allclose(s.position, [0.5, 0.1, 0.10], atol=1e-9)
+
+
+@pytest.mark.parametrize("lift", [0.0, 0.25])
+def test_stepping_up_the_sole_moves_horizontally_after_the_lift_fraction(lift):
+    s = SwingState.at_rest(np.array([0.0, 0.1, 0.0]), 0.0)
+    duration, dt = 0.6, 0.01
+    first_move = None
+    for k in range(round(duration / dt)):
+        s = swing_step(s, 0.0, np.array([0.5, 0.1, 0.06]), 0.0, 0.05, k * dt, duration, dt, lift)
+        if first_move is None and s.position[0] > 1e-9:
+            first_move = (k + 1) * dt
+    assert first_move == pytest.approx(lift * duration + dt, abs=dt + 1e-9)
+    np.testing.assert_allclose(s.position, [0.5, 0.1, 0.06], atol=1e-9)
