@@ -200,9 +200,6 @@ class WholeBodyGains:
         com_weight: weight of the CoM task [1/m].
         stance_weight: weight of a stance-sole task [1/m, 1/rad].
         swing_weight: weight of the swing-sole task [1/m, 1/rad].
-        swing_orientation_share: weight of the swing sole's orientation rows
-            relative to its position rows [-] (below 1: when a joint limit keeps
-            the sole from both, its orientation gives way, not its position).
         base_weight: weight of the pelvis orientation task [1/rad].
         torso_weight: weight of the torso orientation task [1/rad].
         leg_posture_weight: posture weight of the leg joints (between the base
@@ -221,7 +218,6 @@ class WholeBodyGains:
     com_weight: float = 10.0
     stance_weight: float = 100.0
     swing_weight: float = 10.0
-    swing_orientation_share: float = 1.0
     base_weight: float = 20.0
     torso_weight: float = 20.0
     leg_posture_weight: float = 1e-2
@@ -461,8 +457,7 @@ class WholeBodyController:
         disp = dt * (
             vel + np.concatenate([g.swing_position * err[:3], g.swing_orientation * err[3:]])
         )
-        share = g.swing_orientation_share
-        return jac, disp, g.swing_weight * np.array([1.0, 1.0, 1.0, share, share, share]), err
+        return jac, disp, np.full(6, g.swing_weight), err
 
     def _orientation_rows(
         self, body: int, yaw: float, dt: float, g: WholeBodyGains

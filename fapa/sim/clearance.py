@@ -20,22 +20,14 @@ class ClearanceOptions:
     Attributes:
         margin: horizontal distance kept from terrain higher than the sole [m].
         clearance: height above such terrain the sole needs before it moves over it [m].
-        brake: time over which the pace of the horizontal motion goes from the
-            reference's to a stop, and back [s]: the sole decelerates before it
-            would reach the blocked footprint instead of stopping in one tick
-            (the whole-body controller would turn a step in the swing velocity
-            into a jerk on the stance foot).
-        catch_up: time constant at which the held-back sole closes its lag behind
-            the reference once free [s].
-        max_pace: fastest pace of the horizontal motion while it catches up, in
-            times the reference's [-].
+        catch_up: the held-back sole rejoins the reference over this many times
+            the time it was held [-] (its pace then peaks at 1 + 1.5 / catch_up
+            times the reference's).
     """
 
     margin: float = 0.015
     clearance: float = 0.005
-    brake: float = 0.1
-    catch_up: float = 0.1
-    max_pace: float = 2.0
+    catch_up: float = 5.0
 
 
 def _overlap(
@@ -64,13 +56,11 @@ class SwingClearance:
     vertically at the same time, whatever the terrain: lifting off close to
     the riser of a higher block, the toe strikes the riser before the sole
     is above it. This filter replays the horizontal part (x, y, yaw) of the
-    reference on a clock of its own, whose pace (reference ticks per tick)
-    brakes to a stop before the sole footprint, grown by ``margin``, would
-    reach terrain higher than the terrain under the sole and less than
-    ``clearance`` below the sole's reference height, and, once free, speeds
-    up again (at most ``max_pace``) until it has caught up with the
-    reference; the pace changes by at most one control period over
-    ``brake`` per tick. The vertical reference, the landing point and the
+    reference on a clock of its own, which stops while the sole footprint,
+    grown by ``margin``, would reach terrain higher than the terrain under
+    the sole and less than ``clearance`` below the sole's reference height,
+    and runs up to ``max_rate`` times faster afterwards until it has caught
+    up with the reference. The vertical reference, the landing point and the
     swing duration are unchanged; on terrain that never blocks the sole the
     output is the reference itself.
 
@@ -79,7 +69,6 @@ class SwingClearance:
         sole_length: sole rectangle length [m].
         sole_width: sole rectangle width [m].
         options: margins and catch-up rates.
-        dt: control period [s].
     """
 
     def __init__(
@@ -88,10 +77,8 @@ class SwingClearance:
         sole_length: float,
         sole_width: float,
         options: ClearanceOptions | None = None,
-        dt: float = 0.01,
     ) -> None:
         self.options = options if options is not None else ClearanceOptions()
-        self._dt = dt
         self._blocks = [
             (
                 np.array([float(b.x), float(b.y)]),
@@ -107,9 +94,10 @@ class SwingClearance:
         self._radii = np.array([float(np.hypot(*h)) for _, h, _, _ in self._blocks])
         self._history: list[tuple[np.ndarray, float, np.ndarray, float]] = []
         self._clock = 0.0
-        self._pace = 1.0
+        self._release: tuple[int, float, float] | None = None
+        self._holding = False
         self.held_ticks = 0
-        """Ticks the horizontal motion braked or stood still, over the filter's life."""
+        """Ticks the horizontal motion was held, over the filter's life."""
 
     def height_under(self, xy: np.ndarray, yaw: float, grow: float = 0.0) -> float:
         """Highest terrain under a sole footprint grown by ``grow`` [m] (−inf if none)."""
@@ -127,7 +115,8 @@ class SwingClearance:
         """Begin a swing from the sole reference at lift-off."""
         self._history = [(lift_off.position[:2].copy(), lift_off.yaw, np.zeros(2), 0.0)]
         self._clock = 0.0
-        self._pace = 1.0
+        self._release = None
+        self._holding = False
 
     @property
     def lag(self) -> float:
@@ -142,38 +131,32 @@ class SwingClearance:
         return float(np.linalg.norm(self._at(self._clock)[0] - self._history[-1][0]))
 
     def _at(self, clock: float) -> tuple[np.ndarray, float, np.ndarray, float]:
-        """The reference at ``clock`` [ticks]; past the last tick, extrapolated at its velocity."""
-        last = len(self._history) - 1
-        if clock >= last:
-            p, y, v, w = self._history[last]
-            ahead = (clock - last) * self._dt
-            return p + ahead * v, y + ahead * w, v, w
-        k = int(clock)
+        k = min(int(clock), len(self._history) - 1)
+        if k == len(self._history) - 1:
+            return self._history[k]
         f = clock - k
         (p0, y0, v0, w0), (p1, y1, v1, w1) = self._history[k], self._history[k + 1]
         return p0 + f * (p1 - p0), y0 + f * (y1 - y0), v0 + f * (v1 - v0), w0 + f * (w1 - w0)
 
+    def _catch_up(self, now: int) -> tuple[float, float]:
+        """Clock and pace at tick ``now``: a smoothstep takes the lag of the release to 0."""
+        if self._release is None:
+            return float(now), 1.0
+        start, lag, span = self._release
+        u = min(max((now - start) / span, 0.0), 1.0)
+        if u >= 1.0:
+            self._release = None
+            return float(now), 1.0
+        smooth = u * u * (3.0 - 2.0 * u)
+        pace = 1.0 + lag * 6.0 * u * (1.0 - u) / span
+        return now - lag * (1.0 - smooth), pace
+
     def _blocked(self, clock: float, height: float) -> bool:
-        """Whether the footprint at ``clock`` would reach higher terrain it is not above."""
         o = self.options
         xy, yaw, _, _ = self._at(self._clock)
         nxy, nyaw, _, _ = self._at(clock)
         ahead = self.height_under(nxy, nyaw, o.margin)
         return ahead > self.height_under(xy, yaw) + 1e-4 and ahead > height - o.clearance
-
-    def _next_pace(self, now: int, height: float) -> float:
-        """The pace of this tick: it brakes unless a stop from a higher pace stays clear."""
-        o = self.options
-        step = self._dt / o.brake  # largest pace change per tick
-        lag = now - self._clock
-        wanted = min(o.max_pace, 1.0 + lag * self._dt / o.catch_up)
-        pace = min(max(wanted, self._pace - step), self._pace + step)
-        # the clock's advance over this tick and a stop braked from the next one
-        stop = pace + pace * pace / (2.0 * step)
-        if pace > 0.0 and self._blocked(self._clock + stop, height):
-            self.held_ticks += 1
-            return max(0.0, self._pace - step)
-        return pace
 
     def step(self, ref: SwingState) -> SoleReference:
         """The sole reference to track this tick, from the gait generator's swing reference."""
@@ -184,13 +167,21 @@ class SwingClearance:
         )
         now = len(self._history) - 1
         height = float(ref.position[2])
-        pace = self._next_pace(now, height)
-        clock = min(self._clock + pace, float(now))
-        if clock > self._clock and self._blocked(clock, height):
-            clock, pace = self._clock, 0.0  # braking was not enough: stand still
-        if clock >= now - 1e-9:
-            clock, pace = float(now), min(pace, 1.0)  # caught up: the reference itself
-        self._clock, self._pace = clock, pace
+        if self._holding and not self._blocked(self._clock + 1.0, height):
+            # free again: rejoin the reference smoothly
+            lag = now - self._clock
+            self._release = (now - 1, lag, max(1.0, self.options.catch_up * lag))
+            self._holding = False
+        if self._holding:
+            clock, pace = self._clock, 0.0
+        else:
+            clock, pace = self._catch_up(now)
+            if self._blocked(clock, height):
+                self._holding, self._release = True, None
+                clock, pace = self._clock, 0.0
+        if self._holding:
+            self.held_ticks += 1
+        self._clock = clock
         xy, yaw, vxy, wz = self._at(clock)
         position = np.array([xy[0], xy[1], ref.position[2]])
         velocity = np.array([pace * vxy[0], pace * vxy[1], ref.velocity[2]])
