@@ -9,7 +9,8 @@ linear filters by taking the orientation from the IMU:
 3. base translation: a Kalman filter (position, velocity) driven by the
    accelerometer and corrected by leg odometry — every sole in contact is
    anchored where it touched down, so base = anchor − (sole − base) from the
-   encoders, and base velocity = −(sole velocity relative to the base);
+   encoders, and base velocity = −(velocity relative to the base of the sole
+   point under its centre of pressure, the point a rocking sole turns about);
    localization, delayed, corrects the odometry frame's drift slowly (the
    offset between the odometry and the world);
 4. CoM: a Kalman filter (position, velocity, unknown acceleration) driven by
@@ -33,7 +34,7 @@ import numpy as np
 from fapa.errors import RobotError
 from fapa.estimation.contact import ContactDetector
 from fapa.estimation.filters import AxisKalman, constant_acceleration, with_disturbance
-from fapa.estimation.kinematics import RobotKinematics
+from fapa.estimation.kinematics import BodyKinematics, RobotKinematics
 from fapa.robot import GRAVITY
 from fapa.sim.sensors import SensorReadings
 from fapa.tables import positive_fields, robot_table
@@ -109,6 +110,28 @@ class Estimate:
     contact_force: np.ndarray
 
 
+def _pivot_velocities(
+    body: BodyKinematics, wrenches: np.ndarray, offsets: np.ndarray, half: np.ndarray
+) -> np.ndarray:
+    """(2, 3) velocities of the sole points under the centres of pressure, base not translating.
+
+    A loaded sole rocks about its centre of pressure rather than about its
+    centre, so the point at rest is the one under the CoP: in the sensor
+    frame x = −τ_y / f_z, y = τ_x / f_z (the frame on the sole surface),
+    moved by the sensor's ``offsets`` to the sole centre and held inside the
+    sole's ``half`` extents [m].
+    """
+    out = body.sole_velocities.copy()
+    for i in range(2):
+        f, tau = wrenches[i, :3], wrenches[i, 3:]
+        if f[2] <= 0.0:
+            continue
+        cop = offsets[i] + np.array([-tau[1] / f[2], tau[0] / f[2], 0.0])
+        cop[:2] = np.clip(cop[:2], -half, half)
+        out[i] += np.cross(body.sole_angular_velocities[i], body.sole_rotations[i] @ cop)
+    return out
+
+
 def _quat_yaw(q: np.ndarray) -> float:
     w, x, y, z = q
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -126,12 +149,19 @@ class StateEstimator:
         mass: robot mass [kg].
         params: noise and time constants.
         dt: estimator period [s] (the control period).
+        sole: the sole rectangle (length, width) [m], centred on the sole sites.
     """
 
     def __init__(
-        self, kinematics: RobotKinematics, mass: float, params: EstimatorParams, dt: float
+        self,
+        kinematics: RobotKinematics,
+        mass: float,
+        params: EstimatorParams,
+        dt: float,
+        sole: tuple[float, float],
     ) -> None:
         self.kin = kinematics
+        self._sole_half = 0.5 * np.asarray(sole, dtype=float)
         self.mass = mass
         self.params = params
         self.dt = dt
@@ -228,7 +258,8 @@ class StateEstimator:
                     self._lift_off[i] = r.t
                 self._anchors[i] = None
         weights = np.array([max(normal[i], 0.0) if contacts[i] else 0.0 for i in range(2)])
-        self._odometry(body.soles, body.sole_velocities, weights)
+        pivots = _pivot_velocities(body, r.wrenches, self.kin.wrench_offsets, self._sole_half)
+        self._odometry(body.soles, pivots, weights)
         self._history.append((r.t, self._base.x[0].copy(), _quat_yaw(quat)))
         self._localize(r)
         base_pos = self._base.x[0] + self._offset

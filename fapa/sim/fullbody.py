@@ -52,7 +52,7 @@ from fapa.kinematics import (
 )
 from fapa.robot import RobotParams
 from fapa.sim import mjcf
-from fapa.sim.sensors import Sensing, SensorSuite, sensing_params
+from fapa.sim.sensors import FT_SITES, Sensing, SensorSuite, sensing_params
 from fapa.world import Block
 
 log = logging.getLogger(__name__)
@@ -290,10 +290,14 @@ class FullBodyPlant:
         mujoco.mj_forward(model, self.data)
         self.sensors.sample(self.data)
         kinematics = RobotKinematics(
-            model, (robot_model.LEFT_SOLE_SITE, robot_model.RIGHT_SOLE_SITE)
+            model, (robot_model.LEFT_SOLE_SITE, robot_model.RIGHT_SOLE_SITE), FT_SITES
         )
         self.estimator = StateEstimator(
-            kinematics, self.mass, estimator_params(robot.extra, robot.name), 0.01
+            kinematics,
+            self.mass,
+            estimator_params(robot.extra, robot.name),
+            0.01,
+            (robot.foot_length, robot.foot_width),
         )
         self.readings = self.sensors.read(self.time)
         """The sensor readings of the last tick (all the controller sees)."""
