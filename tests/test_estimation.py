@@ -128,3 +128,33 @@ def test_the_controller_reads_the_sensors_only(talos):
         np.testing.assert_array_equal(a.data.ctrl, b.data.ctrl)
     np.testing.assert_array_equal(a.data.qpos, b.data.qpos)
     assert np.abs(a.data.qpos[:3] - b.data.qpos[:3]).max() == 0.0
+
+
+def test_a_sole_rocking_about_its_centre_of_pressure_gives_its_pivot_at_rest():
+    from fapa.estimation.estimator import _pivot_velocities
+    from fapa.estimation.kinematics import BodyKinematics
+
+    omega = np.array([[0.0, 0.4, 0.0], [0.3, 0.0, 0.0]])  # rocking about y (left), x (right)
+    cop = np.array([[0.06, 0.0, 0.0], [0.0, -0.03, 0.0]])  # where each sole presses [m]
+    # each sole turns about its point under the CoP: its centre moves by −ω × r
+    centre_vel = -np.cross(omega, cop)
+    body = BodyKinematics(
+        soles=np.zeros((2, 3)),
+        sole_velocities=centre_vel,
+        sole_rotations=np.stack([np.eye(3), np.eye(3)]),
+        sole_angular_velocities=omega,
+        com=np.zeros(3),
+        com_velocity=np.zeros(3),
+    )
+    fz = 400.0
+    wrenches = np.zeros((2, 6))
+    wrenches[:, 2] = fz
+    wrenches[:, 3] = cop[:, 1] * fz  # τx = y f_z
+    wrenches[:, 4] = -cop[:, 0] * fz  # τy = −x f_z
+    half = np.array([0.11, 0.065])
+    pivots = _pivot_velocities(body, wrenches, np.zeros((2, 3)), half)
+    np.testing.assert_allclose(pivots, 0.0, atol=1e-12)
+    # an unloaded sole keeps its centre's velocity
+    wrenches[1] = 0.0
+    pivots = _pivot_velocities(body, wrenches, np.zeros((2, 3)), half)
+    np.testing.assert_allclose(pivots[1], centre_vel[1])
