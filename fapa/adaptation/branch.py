@@ -72,6 +72,8 @@ class _Node:
     bound: float = field(compare=False)
     assigned: tuple[int, ...] = field(compare=False)
     guess: np.ndarray | None = field(compare=False, default=None)
+    relaxed: float | None = field(compare=False, default=None)
+    """The deviation cost of ``guess`` when it solves this node's relaxation too."""
 
 
 @dataclass
@@ -87,6 +89,7 @@ class _Search:
     queue: list[_Node] = field(default_factory=list)
     solves: int = 0
     relaxations: int = 0
+    reused: int = 0
     leaves: int = 0
     pruned: int = 0
     timed_out: bool = False
@@ -103,9 +106,14 @@ class _Search:
         return math.inf if self.best is None else self.best.cost
 
     def push(
-        self, key: float, bound: float, assigned: tuple[int, ...], guess: np.ndarray | None = None
+        self,
+        key: float,
+        bound: float,
+        assigned: tuple[int, ...],
+        guess: np.ndarray | None = None,
+        relaxed: float | None = None,
     ) -> None:
-        node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess)
+        node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
         heapq.heappush(self.queue, node)
 
     def late(self) -> bool:
@@ -121,19 +129,35 @@ class _Search:
         row = self.reach.links[d - 1][self.index[d - 1][assigned[-1]]]
         return [k for k, ok in zip(self.options[d], row, strict=True) if ok]
 
+    def forward(self, assigned: tuple[int, ...]) -> list[list[int]]:
+        """Per footstep, the options that the reachable completions of ``assigned`` use."""
+        out = [[k] for k in assigned]
+        if len(assigned) == len(self.options):
+            return out
+        cur = self.children(assigned)
+        out.append(cur)
+        for i in range(len(assigned), len(self.options) - 1):
+            rows = self.reach.links[i][[self.index[i][k] for k in cur]]
+            cur = [k for k, ok in zip(self.options[i + 1], np.any(rows, axis=0), strict=True) if ok]
+            out.append(cur)
+        return out
+
     def reachable(self, assigned: tuple[int, ...]) -> float:
         """The number of reachable full assignments that extend ``assigned``."""
         if not assigned:
             return float(np.sum(self.counts[0])) if self.counts else 1.0
         return float(self.counts[len(assigned) - 1][self.index[len(assigned) - 1][assigned[-1]]])
 
-    def separable(self, assigned: tuple[int, ...]) -> float:
-        """Lower bound of the separable cost over the completions not solved yet."""
+    def separable(self, assigned: tuple[int, ...], opts: list[list[int]]) -> float:
+        """Lower bound of the separable cost over the completions not solved yet.
+
+        ``opts``: :meth:`forward` of ``assigned``.
+        """
         fixed = sum(self.bounds[i][k] for i, k in enumerate(assigned))
         free = range(len(assigned), len(self.options))
-        rest = [sorted(self.bounds[i][k] for k in self.options[i]) for i in free]
+        rest = [sorted(self.bounds[i][k] for k in opts[i]) for i in free]
         best = fixed + sum(r[0] for r in rest)
-        first = assigned + tuple(min(self.options[i], key=self.bounds[i].__getitem__) for i in free)
+        first = assigned + tuple(min(opts[i], key=self.bounds[i].__getitem__) for i in free)
         if first not in self.solved or any(len(r) > 1 and r[1] <= r[0] for r in rest):
             return best  # (with a tie, another leaf has the same bound)
         # A leaf other than the best differs from it in one footstep at least.
@@ -162,7 +186,7 @@ class VFapaBranch(VFapa):
         warm = tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
         if all(k in o for k, o in zip(warm, reach.options, strict=True)):
             self._leaf(s, warm, None)
-        s.push(0.0, s.separable(()), ())
+        s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
             node = heapq.heappop(s.queue)
             if node.bound >= s.incumbent - 1e-12:
@@ -175,13 +199,20 @@ class VFapaBranch(VFapa):
         return self._result(s, t0)
 
     def _leaf(self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:
-        """Solve the F-FAPA problem of a full assignment; keep it if it beats the incumbent."""
+        """Solve the F-FAPA problem of a full assignment; keep it if it beats the incumbent.
+
+        A solution that costs at least the incumbent is left unchecked
+        (:data:`~fapa.adaptation.strategy.NOT_BETTER`).
+        """
         s.solved.add(combo)
         p = s.problem
-        sub = p if combo == p.patches else self.with_patches(p, combo)
         if guess is not None:
-            sub = self.builder.project_guess(replace(sub, x0=np.clip(guess, sub.lbx, sub.ubx)))
-        res = self.solve(sub, s.deadline)
+            sub = self.builder.with_patches(p, combo, guess)
+        elif combo != p.patches:
+            sub = self.with_patches(p, combo)
+        else:
+            sub = p
+        res = self.solve(sub, s.deadline, s.incumbent)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves
@@ -192,16 +223,22 @@ class VFapaBranch(VFapa):
     def _expand(self, s: _Search, node: _Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""
         d = len(node.assigned)
-        bound, x = node.bound, node.guess
+        opts = s.forward(node.assigned)
+        bound, x, relaxed = node.bound, node.guess, None
         relaxed_cost = bound
         if s.reachable(node.assigned) >= RELAX_LEAVES:
-            if s.late():
+            out: tuple[float, np.ndarray | None, float | None] | None
+            if node.relaxed is not None:  # its parent's relaxed solution is its own
+                s.reused += 1
+                out = (self._relaxed_bound(s, node.assigned, opts, node.relaxed), x, node.relaxed)
+            elif s.late():
                 return
-            out = self._relax(s, node)
+            else:
+                out = self._relax(s, node, opts)
             if out is None:
                 s.pruned += 1
                 return
-            relaxed_cost, x = out
+            relaxed_cost, x, relaxed = out
             bound = max(bound, relaxed_cost)
             if bound >= s.incumbent - 1e-12:
                 s.pruned += 1
@@ -211,11 +248,30 @@ class VFapaBranch(VFapa):
                 if bound >= s.incumbent - 1e-12:
                     s.pruned += 1
                     return
-        for k in s.children(node.assigned):
+        for k in opts[d]:
             child = (*node.assigned, k)
-            child_bound = max(bound, s.separable(child))
+            child_opts = s.forward(child)
+            child_bound = max(bound, s.separable(child, child_opts))
+            same = None
+            if relaxed is not None and x is not None and self._fits(s, x, child_opts):
+                same = relaxed  # x is feasible for the child's relaxation: its solution too
+                child_bound = max(child_bound, self._relaxed_bound(s, child, child_opts, same))
             est = relaxed_cost + (0.0 if x is None else self._move(s, x, d, k))
-            s.push(max(est, child_bound), child_bound, child, x)
+            s.push(max(est, child_bound), child_bound, child, x, same)
+
+    def _fits(self, s: _Search, x: np.ndarray, opts: list[list[int]]) -> bool:
+        """Whether x satisfies the patch rows and height bounds of the relaxation of ``opts``."""
+        p, n = s.problem, s.problem.n
+        for i, o in enumerate(opts):
+            if p.fixed[i]:
+                continue
+            a, b = self.relaxation.rows(o)
+            xy = np.array([x[X * n + i + 1], x[Y * n + i + 1]])
+            lo, hi = self.relaxation.heights(o)
+            z = x[Z * n + i + 1]
+            if np.any(a @ xy > b + nlp_solve.GEO_TOL) or not lo - 1e-9 <= z <= hi + 1e-9:
+                return False
+        return True
 
     def _dive(self, s: _Search, assigned: tuple[int, ...], x: np.ndarray) -> None:
         """Solve the reachable completion nearest to a relaxed solution (if not solved yet)."""
@@ -251,36 +307,46 @@ class VFapaBranch(VFapa):
             out += 2.0 * fp.w_b
         return float(out)
 
-    def _relax(self, s: _Search, node: _Node) -> tuple[float, np.ndarray | None] | None:
-        """The relaxation's cost bound and solution (None: infeasible, prune the node)."""
-        p = s.problem
-        rp = self.relaxation.problem(p, s.options, node.assigned, node.guess)
+    def _relax(
+        self, s: _Search, node: _Node, opts: list[list[int]]
+    ) -> tuple[float, np.ndarray | None, float | None] | None:
+        """The relaxation's cost bound, solution and its deviation cost (None: infeasible, prune).
+
+        ``opts``: the options of each footstep the node's completions use.
+        """
+        rp = self.relaxation.problem(s.problem, opts, node.assigned, node.guess)
         rho, limit = self.params.elastic_weight, self._bound(np.zeros(3))
         run = nlp_solve.run_nlp(self.nlps, rp, self.attempts[0], rho, limit, form="relaxed")
         s.solves += 1
         s.relaxations += 1
         if not run.success:
-            return node.bound, None  # no information: keep the parent's bound
+            return node.bound, None, None  # no information: keep the parent's bound
         if nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
             log.debug("relaxation %s: infeasible", node.assigned)
             return None
         vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
-        cost = float(np.sum(self.params.weights * (vals - p.candidate) ** 2))
+        deviation = float(np.sum(self.params.weights * (vals - rp.candidate) ** 2))
+        bound = self._relaxed_bound(s, node.assigned, opts, deviation)
+        log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)
+        return bound, run.x, deviation
+
+    def _relaxed_bound(
+        self, s: _Search, assigned: tuple[int, ...], opts: list[list[int]], deviation: float
+    ) -> float:
+        """A relaxation's deviation cost plus 2 w_b per patch change its completions all make."""
+        p = s.problem
         changes = sum(
-            1 for i, k in enumerate(node.assigned) if k != p.candidate_patches[i] and not p.fixed[i]
+            1 for i, k in enumerate(assigned) if k != p.candidate_patches[i] and not p.fixed[i]
         )
         missing = sum(
-            1
-            for i in range(len(node.assigned), len(s.options))
-            if p.candidate_patches[i] not in s.options[i]
+            1 for i in range(len(assigned), len(opts)) if p.candidate_patches[i] not in opts[i]
         )
-        bound = cost + 2.0 * self.params.w_b * (changes + missing)
-        log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)
-        return bound, run.x
+        return deviation + 2.0 * self.params.w_b * (changes + missing)
 
     def _result(self, s: _Search, t0: float) -> AdaptResult:
         note = (
-            f"branch and bound: {s.solves} solves, {s.relaxations} relaxations, "
+            f"branch and bound: {s.solves} solves, {s.relaxations} relaxations "
+            f"({s.reused} reused), "
             f"{s.leaves} assignments solved, {s.pruned} nodes pruned"
         )
         if s.timed_out:

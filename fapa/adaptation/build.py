@@ -292,16 +292,23 @@ class ProblemBuilder:
                 x0[i + 1], x0[n + i + 1] = q
         return replace(problem, x0=np.clip(x0, problem.lbx, problem.ubx))
 
-    def with_patches(self, problem: FapaProblem, patches: Sequence[int]) -> FapaProblem:
-        """The same adaptation with footsteps l+1 .. l+F' assigned to other patches."""
+    def with_patches(
+        self, problem: FapaProblem, patches: Sequence[int], guess: np.ndarray | None = None
+    ) -> FapaProblem:
+        """The same adaptation with footsteps l+1 .. l+F' assigned to other patches.
+
+        ``guess``: where the initial guess starts before it is moved into the
+        patches (default: the current plan).
+        """
         chosen = tuple(int(k) for k in patches)
         lbx, ubx = problem.lbx.copy(), problem.ubx.copy()
         n = problem.n
         for i, kk in enumerate(chosen):
             if not problem.fixed[i]:
-                lbx[2 * n + i + 1] = ubx[2 * n + i + 1] = self.world.patches[kk].z
+                lbx[Z * n + i + 1] = ubx[Z * n + i + 1] = self.world.patches[kk].z
         values = dict(problem.values)
         values.update(self._patch_values(chosen, n))
-        x0 = np.clip(problem.current.T.ravel(), lbx, ubx)
+        start = problem.current.T.ravel() if guess is None else guess
+        x0 = np.clip(start, lbx, ubx)
         out = replace(problem, lbx=lbx, ubx=ubx, x0=x0, values=values, patches=chosen)
         return self.project_guess(out)

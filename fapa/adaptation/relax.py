@@ -66,6 +66,11 @@ class Relaxation:
             hit = self._hulls[key] = hull_rows(self.geometry, key)
         return hit
 
+    def heights(self, options: Sequence[int]) -> tuple[float, float]:
+        """The lowest and highest of the options' heights [m]."""
+        zs = [self.geometry.world.patches[k].z for k in options]
+        return min(zs), max(zs)
+
     def problem(
         self,
         problem: FapaProblem,
@@ -77,12 +82,12 @@ class Relaxation:
 
         Args:
             problem: the adaptation (built with fixed heights).
-            options: the patches each footstep l+1 .. l+F' may be assigned to.
+            options: the patches each footstep l+1 .. l+F' may be assigned to
+                (those of the assigned ones are not read).
             assigned: the patches of the first footsteps.
             guess: a decision vector to start from (clipped to the bounds).
         """
         n = problem.n
-        patches = self.geometry.world.patches
         lbx, ubx = problem.lbx.copy(), problem.ubx.copy()
         a = np.zeros((n - 1, self.geometry.n_rows, 2))
         b = np.ones((n - 1, self.geometry.n_rows))
@@ -90,8 +95,7 @@ class Relaxation:
             chosen = [assigned[i]] if i < len(assigned) else opts
             a[i], b[i] = self.rows(chosen)
             if not problem.fixed[i]:
-                zs = [patches[k].z for k in chosen]
-                lbx[Z * n + i + 1], ubx[Z * n + i + 1] = min(zs), max(zs)
+                lbx[Z * n + i + 1], ubx[Z * n + i + 1] = self.heights(chosen)
         values = dict(problem.values, patch_a=a, patch_b=b)
         x0 = problem.x0 if guess is None else guess
         return replace(problem, lbx=lbx, ubx=ubx, x0=np.clip(x0, lbx, ubx), values=values)

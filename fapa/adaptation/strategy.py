@@ -41,6 +41,8 @@ from fapa.world import World
 
 BUDGET_SPENT = "budget spent"
 """In a status: the deadline came before the next NLP solve."""
+NOT_BETTER = "no better than the incumbent"
+"""In a status: the NLP's solution costs at least the given cutoff (left unchecked)."""
 
 
 @dataclass(frozen=True)
@@ -198,12 +200,18 @@ class Fapa(abc.ABC):
 
     # ------------------------------------------------------------------ F-FAPA solve
 
-    def solve(self, problem: FapaProblem, deadline: float = math.inf) -> AdaptResult:
+    def solve(
+        self, problem: FapaProblem, deadline: float = math.inf, cutoff: float = math.inf
+    ) -> AdaptResult:
         """Solve the F-FAPA problem of the patches of ``problem``; never raises on solver failure.
 
         Each solver of :attr:`attempts` in turn until one gives a verified plan
         or shows the problem infeasible (``found=False`` with the reason). No
         NLP solve starts after ``deadline`` (``time.perf_counter()`` [s]).
+        A solution whose cost (:meth:`cost`) is at least ``cutoff`` ends the
+        solve unchecked, with ``found=False`` and :data:`NOT_BETTER` in the
+        status: checking it, or tightening (21) (which can only raise its
+        cost), could not give a plan below the cutoff.
         """
         t0 = time.perf_counter()
         impossible = self.geometry.unreachable(problem)
@@ -212,7 +220,7 @@ class Fapa(abc.ABC):
         solves = 0
         statuses: list[str] = []
         for name in self.attempts:
-            attempt = self._attempt(problem, name, deadline)
+            attempt = self._attempt(problem, name, deadline, cutoff)
             solves += attempt.solves
             statuses.append(attempt.status)
             if attempt.steps is not None:
@@ -227,7 +235,9 @@ class Fapa(abc.ABC):
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
         return self.sums.total * self._half - self.params.margin - tighten
 
-    def _attempt(self, problem: FapaProblem, name: NlpSolver, deadline: float) -> _Try:
+    def _attempt(
+        self, problem: FapaProblem, name: NlpSolver, deadline: float, cutoff: float = math.inf
+    ) -> _Try:
         """One NLP solver on ``problem``, with its retries; none starts after ``deadline``."""
         if time.perf_counter() >= deadline:
             return _Try(BUDGET_SPENT, 0, final=True)
@@ -251,6 +261,10 @@ class Fapa(abc.ABC):
             which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
             status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
             return _Try(status, solves, final=True)
+        if math.isfinite(cutoff):
+            cost = self.cost(problem, nlp_solve.subplan_of(problem, run.x))
+            if cost >= cutoff - 1e-12:
+                return _Try(f"{status}; cost {cost:.5f}: {NOT_BETTER}", solves, final=True)
         return self._retighten(problem, name, rho, run, status, solves, deadline)
 
     def _retighten(
