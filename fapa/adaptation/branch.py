@@ -47,6 +47,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fapa.adaptation import solve as nlp_solve
+from fapa.adaptation.memory import IMPOSSIBLE, SearchMemory, geometric_violation, geometry_key
 from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z, footstep_values
 from fapa.adaptation.reach import Reach, Reachable
@@ -90,6 +91,7 @@ class _Search:
     solves: int = 0
     relaxations: int = 0
     reused: int = 0
+    impossible: int = 0
     leaves: int = 0
     pruned: int = 0
     timed_out: bool = False
@@ -171,6 +173,7 @@ class VFapaBranch(VFapa):
         super().__init__(*args, **kwargs)
         self.reach = Reach(self.geometry)
         self.relaxation = Relaxation(self.geometry)
+        self.memory = SearchMemory()  # shared by the copies of with_margin
 
     @property
     def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
@@ -206,6 +209,14 @@ class VFapaBranch(VFapa):
         """
         s.solved.add(combo)
         p = s.problem
+        memory, where = self.memory.at(p.l), geometry_key(p, combo)
+        known = memory.violation(where)
+        if known is not None and known > IMPOSSIBLE:
+            s.impossible += 1
+            s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
+            return
+        start = memory.start(("leaf", combo))
+        guess = guess if start is None else start
         if guess is not None:
             sub = self.builder.with_patches(p, combo, guess)
         elif combo != p.patches:
@@ -213,12 +224,21 @@ class VFapaBranch(VFapa):
         else:
             sub = p
         res = self.solve(sub, s.deadline, s.incumbent)
+        memory.keep(("leaf", combo), res.x)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves
         s.last = res.status
         if res.found and res.cost < s.incumbent - 1e-12:
             s.best = res
+        elif not res.found and res.x is not None and known is None and not s.late():
+            why, margins = self.check(sub, nlp_solve.subplan_of(sub, res.x))
+            if why and margins is None:  # its least violation is off (12)/(14): can they hold?
+                rho = self.params.elastic_weight
+                v = geometric_violation(self.nlps, sub, self.attempts[0], rho, res.x)
+                s.solves += 1
+                if np.isfinite(v):
+                    memory.mark(where, v)
 
     def _expand(self, s: _Search, node: _Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""
@@ -314,15 +334,31 @@ class VFapaBranch(VFapa):
 
         ``opts``: the options of each footstep the node's completions use.
         """
-        rp = self.relaxation.problem(s.problem, opts, node.assigned, node.guess)
+        key = ("relaxed", node.assigned, *(tuple(o) for o in opts[len(node.assigned) :]))
+        memory, where = self.memory.at(s.problem.l), geometry_key(s.problem, key)
+        known = memory.violation(where)
+        if known is not None and known > IMPOSSIBLE:
+            s.impossible += 1
+            return None
+        start = memory.start(key)
+        guess = node.guess if start is None else start
+        rp = self.relaxation.problem(s.problem, opts, node.assigned, guess)
         rho, limit = self.params.elastic_weight, self._bound(np.zeros(3))
-        run = nlp_solve.run_nlp(self.nlps, rp, self.attempts[0], rho, limit, form="relaxed")
+        name = self.attempts[0]
+        run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, form="relaxed")
+        memory.keep(key, run.x if run.success else None)
         s.solves += 1
         s.relaxations += 1
         if not run.success:
             return node.bound, None, None  # no information: keep the parent's bound
         if nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
             log.debug("relaxation %s: infeasible", node.assigned)
+            geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
+            if known is None and geometric and not s.late():  # can (12)/(14) hold?
+                v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
+                s.solves += 1
+                if np.isfinite(v):
+                    memory.mark(where, v)
             return None
         vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
         deviation = float(np.sum(self.params.weights * (vals - rp.candidate) ** 2))
@@ -347,7 +383,8 @@ class VFapaBranch(VFapa):
         note = (
             f"branch and bound: {s.solves} solves, {s.relaxations} relaxations "
             f"({s.reused} reused), "
-            f"{s.leaves} assignments solved, {s.pruned} nodes pruned"
+            f"{s.leaves} assignments solved, {s.impossible} known impossible, "
+            f"{s.pruned} nodes pruned"
         )
         if s.timed_out:
             note += f", {BUDGET_SPENT}"

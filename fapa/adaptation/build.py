@@ -278,11 +278,17 @@ class ProblemBuilder:
 
     def project_guess(self, problem: FapaProblem) -> FapaProblem:
         """Initial guess: the current plan, each free footstep moved into its patch."""
-        x0 = problem.x0.copy()
-        n = problem.n
+        x0 = self._projected(problem.x0, problem.n, problem.patches, problem.fixed)
+        return replace(problem, x0=np.clip(x0, problem.lbx, problem.ubx))
+
+    def _projected(
+        self, x0: np.ndarray, n: int, patches: Sequence[int], fixed: Sequence[bool]
+    ) -> np.ndarray:
+        """A copy of x0 with each free footstep moved a little inside its patch when outside."""
+        x0 = x0.copy()
         polygons = self.geometry.polygons
-        for i, kk in enumerate(problem.patches):
-            if problem.fixed[i]:
+        for i, kk in enumerate(patches):
+            if fixed[i]:
                 continue
             xy = np.array([x0[i + 1], x0[n + i + 1]])
             q, _ = polygons[kk].nearest(xy)
@@ -290,7 +296,7 @@ class ProblemBuilder:
                 gap = polygons[kk].centroid - q
                 q = q + 1e-4 * gap / max(float(np.linalg.norm(gap)), 1e-9)
                 x0[i + 1], x0[n + i + 1] = q
-        return replace(problem, x0=np.clip(x0, problem.lbx, problem.ubx))
+        return x0
 
     def with_patches(
         self, problem: FapaProblem, patches: Sequence[int], guess: np.ndarray | None = None
@@ -309,6 +315,6 @@ class ProblemBuilder:
         values = dict(problem.values)
         values.update(self._patch_values(chosen, n))
         start = problem.current.T.ravel() if guess is None else guess
-        x0 = np.clip(start, lbx, ubx)
-        out = replace(problem, lbx=lbx, ubx=ubx, x0=x0, values=values, patches=chosen)
-        return self.project_guess(out)
+        x0 = self._projected(np.clip(start, lbx, ubx), n, chosen, problem.fixed)
+        x0 = np.clip(x0, lbx, ubx)
+        return replace(problem, lbx=lbx, ubx=ubx, x0=x0, values=values, patches=chosen)

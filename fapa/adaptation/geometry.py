@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -22,31 +23,42 @@ CHECK_TOL = 1e-6
 
 @dataclass(frozen=True, eq=False)
 class ConvexPolygon:
-    """A patch's polygon with what the nearest-point queries need."""
+    """A patch's polygon with what the nearest-point queries need.
 
-    a: np.ndarray  # (V, 2) outward normals
-    b: np.ndarray  # (V,)
-    v0: np.ndarray  # (V, 2) vertices
-    edges: np.ndarray  # (V, 2) v_{i+1} − v_i
-    sq: np.ndarray  # (V,) squared edge lengths
+    As plain floats: a handful of values, where numpy costs more than it saves.
+    """
+
+    rows: tuple[tuple[float, float, float], ...]  # (a_x, a_y, b): outward a · p ≤ b
+    edges: tuple[tuple[float, float, float, float, float], ...]  # v_i, v_{i+1} − v_i, its |·|²
     centroid: np.ndarray  # (2,)
 
     @classmethod
     def of(cls, patch: Patch) -> ConvexPolygon:
         v0 = np.asarray(patch.vertices, dtype=float)
-        edges = np.roll(v0, -1, axis=0) - v0
-        return cls(patch.A, patch.b, v0, edges, np.einsum("ij,ij->i", edges, edges), patch.centroid)
+        e = np.roll(v0, -1, axis=0) - v0
+        sq = np.einsum("ij,ij->i", e, e)
+        rows = tuple(
+            (float(a[0]), float(a[1]), float(b)) for a, b in zip(patch.A, patch.b, strict=True)
+        )
+        edges = tuple(
+            (float(v[0]), float(v[1]), float(d[0]), float(d[1]), float(q))
+            for v, d, q in zip(v0, e, sq, strict=True)
+        )
+        return cls(rows, edges, patch.centroid)
 
     def nearest(self, p: np.ndarray) -> tuple[np.ndarray, float]:
         """The nearest point of the polygon to p (p itself inside) and its distance [m]."""
-        if np.all(self.a @ p <= self.b):
+        px, py = float(p[0]), float(p[1])
+        if all(ax * px + ay * py <= b for ax, ay, b in self.rows):
             return p, 0.0
-        d = p - self.v0
-        s = np.clip((d[:, 0] * self.edges[:, 0] + d[:, 1] * self.edges[:, 1]) / self.sq, 0.0, 1.0)
-        closest = self.v0 + s[:, None] * self.edges
-        dist = np.hypot(closest[:, 0] - p[0], closest[:, 1] - p[1])
-        i = int(np.argmin(dist))
-        return closest[i], float(dist[i])
+        best, bx, by = math.inf, px, py
+        for x0, y0, ex, ey, sq in self.edges:
+            s = min(max(((px - x0) * ex + (py - y0) * ey) / sq, 0.0), 1.0)
+            cx, cy = x0 + s * ex, y0 + s * ey
+            d = math.hypot(cx - px, cy - py)
+            if d < best:
+                best, bx, by = d, cx, cy
+        return np.array([bx, by]), best
 
 
 def _kinematic_rows(robot: RobotParams, side: str) -> tuple[np.ndarray, np.ndarray]:

@@ -151,6 +151,9 @@ class AdaptResult:
         solves: number of NLP / MINLP solves.
         margin: smallest feasibility margin of eq. (9) of the IS-MPC problem
             built from the overridden plan [m] (NaN if not found).
+        x: the full (6n,) decision vector of the last NLP solve, found or
+            not (None without one): where a later solve of the same
+            assignment can start.
     """
 
     found: bool
@@ -163,6 +166,7 @@ class AdaptResult:
     adapted: bool
     solves: int
     margin: float = math.nan
+    x: np.ndarray | None = None
 
     @classmethod
     def failure(cls, problem: FapaProblem, status: str, solves: int, t0: float) -> AdaptResult:

@@ -54,6 +54,7 @@ class _Try:
     steps: tuple[Footstep, ...] | None = None
     margins: np.ndarray | None = None
     final: bool = False  # the problem is infeasible: no other solver is tried
+    x: np.ndarray | None = None  # the last NLP solve's decision vector
 
 
 class Fapa(abc.ABC):
@@ -219,17 +220,20 @@ class Fapa(abc.ABC):
             return AdaptResult.failure(problem, f"infeasible: {impossible}", 0, t0)
         solves = 0
         statuses: list[str] = []
+        x = None
         for name in self.attempts:
             attempt = self._attempt(problem, name, deadline, cutoff)
             solves += attempt.solves
             statuses.append(attempt.status)
+            x = attempt.x if attempt.x is not None else x
             if attempt.steps is not None:
-                return self.verified(
+                res = self.verified(
                     problem, attempt.steps, attempt.margins, "; ".join(statuses), solves, t0
                 )
+                return replace(res, x=x)
             if attempt.final:
                 break
-        return AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
+        return replace(AdaptResult.failure(problem, "; ".join(statuses), solves, t0), x=x)
 
     def _bound(self, tighten: np.ndarray) -> np.ndarray:
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
@@ -247,7 +251,7 @@ class Fapa(abc.ABC):
         violation = nlp_solve.violation(run.slack, self.params.margin)
         if run.success and 0.0 < violation < nlp_solve.ESCALATE:
             if time.perf_counter() >= deadline:
-                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True)
+                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True, x=run.x)
             # Barely infeasible: a multiplier may exceed ρ. Retry with a
             # much larger weight from there.
             rho *= nlp_solve.ESCALATE_FACTOR
@@ -256,15 +260,16 @@ class Fapa(abc.ABC):
             violation = nlp_solve.violation(run.slack, self.params.margin)
         status = f"{name}: {run.status}"
         if not run.success:
-            return _Try(status, solves)  # the next solver, if any
+            return _Try(status, solves, x=run.x)  # the next solver, if any
         if violation > 0.0:
             which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
             status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
-            return _Try(status, solves, final=True)
+            return _Try(status, solves, final=True, x=run.x)
         if math.isfinite(cutoff):
             cost = self.cost(problem, nlp_solve.subplan_of(problem, run.x))
             if cost >= cutoff - 1e-12:
-                return _Try(f"{status}; cost {cost:.5f}: {NOT_BETTER}", solves, final=True)
+                msg = f"{status}; cost {cost:.5f}: {NOT_BETTER}"
+                return _Try(msg, solves, final=True, x=run.x)
         return self._retighten(problem, name, rho, run, status, solves, deadline)
 
     def _retighten(
@@ -286,11 +291,12 @@ class Fapa(abc.ABC):
             if not why:
                 if k:
                     status += f"; (21) tightened by {np.max(tighten):.1e} m"
-                return _Try(status, solves, steps, margins)
+                return _Try(status, solves, steps, margins, x=x)
             if margins is None or k == nlp_solve.RETIGHTEN:
                 break  # not the feasibility margin (no tightening helps), or given up
             if time.perf_counter() >= deadline:
-                return _Try(f"{status}; rejected: {why}; {BUDGET_SPENT}", solves, final=True)
+                msg = f"{status}; rejected: {why}; {BUDGET_SPENT}"
+                return _Try(msg, solves, final=True, x=x)
             # The smooth form of (21) was optimistic by this much: tighten.
             tighten = tighten + np.maximum(-margins, 0.0) + nlp_solve.RETIGHTEN_EXTRA
             run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(tighten), x)
@@ -300,7 +306,7 @@ class Fapa(abc.ABC):
             if not run.success or violation > 0.0:
                 why = f"{run.status} after tightening (violation {violation:.2e} m)"
                 break
-        return _Try(f"{status}; rejected: {why}", solves)
+        return _Try(f"{status}; rejected: {why}", solves, x=x)
 
     def verified(
         self,

@@ -1,0 +1,99 @@
+"""What a V-FAPA search leaves the next at the same footstep: warm starts, impossible choices.
+
+During step l the next searches (the ε-margin one after the robust one, the
+scheduled ones every 100 ms) see the same patches, the same pose of footstep
+l (18) and nearly the same state:
+
+- the last NLP solution of each leaf and relaxation is where the next solve
+  of the same NLP starts (a guess only: clipped to the bounds and moved into
+  the patches first);
+- an assignment (or a relaxation of a partial one) whose kinematic region
+  (12), yaw bounds and patches (14) cannot hold together, whatever the
+  state, stays impossible: the geometric test (:func:`geometric_violation`)
+  is the same NLP with the rows of (21) dropped and a hundred times the
+  elastic weight, whose least violation of (12)/(14) is then not traded
+  against the cost. Like every NLP solve here, it is local.
+
+Both are forgotten when the current footstep changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+
+import numpy as np
+
+from fapa.adaptation import solve as nlp_solve
+from fapa.adaptation.names import Formulation, NlpSolver
+from fapa.adaptation.problem import TH, FapaProblem, X
+from fapa.adaptation.solvers import NlpLibrary
+
+IMPOSSIBLE = 1e-6
+"""A least violation of (12)/(14) above this [m] without (21) makes an assignment impossible."""
+LIMIT = 500
+"""Entries kept per footstep (a search solves tens)."""
+
+
+def geometric_violation(
+    nlps: NlpLibrary,
+    problem: FapaProblem,
+    name: NlpSolver,
+    rho: float,
+    x0: np.ndarray,
+    form: Formulation = "fixed",
+) -> float:
+    """The least violation [m] of (12)/(14) of ``problem``'s patches, (21) dropped.
+
+    ``rho``: FAPA's elastic weight [1/m] (a hundred times it is used);
+    ``form``: ``"relaxed"`` for a relaxation. NaN when the solver fails.
+    """
+    unbounded = np.full(3, np.inf)
+    rho *= nlp_solve.ESCALATE_FACTOR
+    run = nlp_solve.run_nlp(nlps, problem, name, rho, unbounded, x0=x0, form=form)
+    if not run.success:
+        return float("nan")
+    return float(np.max(run.slack[3:], initial=0.0))
+
+
+def geometry_key(problem: FapaProblem, choice: Hashable) -> tuple[Hashable, ...]:
+    """What the geometric test of a choice of patches depends on, besides the world and robot."""
+    fixed = tuple(
+        tuple(problem.current[i + 1, X : TH + 1]) for i, f in enumerate(problem.fixed) if f
+    )
+    return (problem.n, tuple(problem.current[0, X : TH + 1]), problem.fixed, fixed, choice)
+
+
+class SearchMemory:
+    """Warm starts and impossible assignments of the searches at the current footstep."""
+
+    def __init__(self) -> None:
+        self.l = -1
+        self.starts: dict[Hashable, np.ndarray] = {}
+        self.impossible: dict[Hashable, float] = {}
+
+    def at(self, l: int) -> SearchMemory:
+        """Itself, emptied if the current footstep is no longer ``l``."""
+        if l != self.l:
+            self.l = l
+            self.starts.clear()
+            self.impossible.clear()
+        return self
+
+    def start(self, key: Hashable) -> np.ndarray | None:
+        """The last solution of an NLP (None: not solved at this footstep)."""
+        return self.starts.get(key)
+
+    def keep(self, key: Hashable, x: np.ndarray | None) -> None:
+        if x is not None:
+            if len(self.starts) >= LIMIT:
+                self.starts.clear()
+            self.starts[key] = x
+
+    def violation(self, key: Hashable) -> float | None:
+        """The least violation of (12)/(14) known for an assignment (None: unknown)."""
+        return self.impossible.get(key)
+
+    def mark(self, key: Hashable, violation: float) -> None:
+        if len(self.impossible) >= LIMIT:
+            self.impossible.clear()
+        self.impossible[key] = violation
