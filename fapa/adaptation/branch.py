@@ -232,9 +232,9 @@ class VFapaBranch(VFapa):
         if res.found and res.cost < s.incumbent - 1e-12:
             s.best = res
         elif not res.found and res.x is not None and known is None and not s.late():
-            why, margins = self.check(sub, nlp_solve.subplan_of(sub, res.x))
-            if why and margins is None:  # its least violation is off (12)/(14): can they hold?
-                rho = self.params.elastic_weight
+            if self.checker.violated(sub, nlp_solve.subplan_of(sub, res.x)):
+                # Its least violation is off (12)–(14): can they hold without (21)?
+                rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
                 v = geometric_violation(self.nlps, sub, self.attempts[0], rho, res.x)
                 s.solves += 1
                 if np.isfinite(v):
@@ -349,17 +349,24 @@ class VFapaBranch(VFapa):
         memory.keep(key, run.x if run.success else None)
         s.solves += 1
         s.relaxations += 1
+        if run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
+            # Infeasible, or ρ below a multiplier: the violation must hold with 100 ρ.
+            if s.late():
+                return node.bound, None, None
+            rho *= nlp_solve.ESCALATE_FACTOR
+            run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, run.x, form="relaxed")
+            s.solves += 1
+            if run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
+                log.debug("relaxation %s: infeasible", node.assigned)
+                geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
+                if known is None and geometric and not s.late():  # can (12)/(14) hold?
+                    v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
+                    s.solves += 1
+                    if np.isfinite(v):
+                        memory.mark(where, v)
+                return None
         if not run.success:
             return node.bound, None, None  # no information: keep the parent's bound
-        if nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
-            log.debug("relaxation %s: infeasible", node.assigned)
-            geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
-            if known is None and geometric and not s.late():  # can (12)/(14) hold?
-                v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
-                s.solves += 1
-                if np.isfinite(v):
-                    memory.mark(where, v)
-            return None
         vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
         deviation = float(np.sum(self.params.weights * (vals - rp.candidate) ** 2))
         bound = self._relaxed_bound(s, node.assigned, opts, deviation)

@@ -44,7 +44,7 @@ class Checker:
             ('' or why it fails, the per-axis margins of (9) [m], or None when
             a check before (9) fails).
         """
-        why = self._bounds(problem, subplan)
+        why = self.violated(problem, subplan)
         if why:
             return why, None
         new = problem.plan.override(problem.l, subplan)
@@ -59,7 +59,7 @@ class Checker:
             )
         return "", margins
 
-    def _bounds(self, problem: FapaProblem, subplan: Sequence[Footstep]) -> str:
+    def violated(self, problem: FapaProblem, subplan: Sequence[Footstep]) -> str:
         """Why the subplan violates (12)–(14) or a fixed entry ('' if it does not)."""
         # Plain floats: a handful of values, where numpy costs more than it saves.
         b, n, tol, l = self.bounds, problem.n, CHECK_TOL, problem.l

@@ -44,11 +44,10 @@ def geometric_violation(
 ) -> float:
     """The least violation [m] of (12)/(14) of ``problem``'s patches, (21) dropped.
 
-    ``rho``: FAPA's elastic weight [1/m] (a hundred times it is used);
+    ``rho``: the elastic weight [1/m] (a hundred times FAPA's, or more);
     ``form``: ``"relaxed"`` for a relaxation. NaN when the solver fails.
     """
     unbounded = np.full(3, np.inf)
-    rho *= nlp_solve.ESCALATE_FACTOR
     run = nlp_solve.run_nlp(nlps, problem, name, rho, unbounded, x0=x0, form=form)
     if not run.success:
         return float("nan")
