@@ -165,3 +165,61 @@ def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_lat
             assert res.subplan == plan.subplan(res.l, len(res.subplan) - 1)
             outcomes.add("failure")
     assert "failure" in outcomes  # the smallest budgets were too small to finish
+
+
+def _completions(s, prefix):
+    """Every reachable full assignment extending ``prefix`` (by the prefilter's links)."""
+    if len(prefix) == len(s.options):
+        return [prefix]
+    return [c for k in s.children(prefix) for c in _completions(s, (*prefix, k))]
+
+
+def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, params, stone_world):
+    from fapa.adaptation.branch import _Search
+
+    world, plan, traj = stone_world
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    rng = np.random.default_rng(5)
+    checked = 0
+    for k in (451, 520, 650, 700):
+        t, st = traj[k]
+        problem = branch.build(st, plan, plan, t)
+        reach = branch.reach.filter(problem, branch.options(problem))
+        s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
+        for _ in range(10):
+            prefix: tuple[int, ...] = ()
+            for _ in range(int(rng.integers(0, len(s.options)))):
+                prefix = (*prefix, int(rng.choice(s.children(prefix))))
+            leaves = _completions(s, prefix)
+            used = [sorted({c[i] for c in leaves}) for i in range(len(s.options))]
+            assert [sorted(o) for o in s.forward(prefix)] == used
+            checked += 1
+    assert checked == 40
+
+
+def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
+    template, params, stone_world
+):
+    from fapa.adaptation.branch import _Node, _Search
+
+    world, plan, traj = stone_world
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    reused = 0
+    for k in (451, 520, 650, 700, 760):
+        t, st = traj[k]
+        problem = branch.build(st, plan, plan, t)
+        reach = branch.reach.filter(problem, branch.options(problem))
+        s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
+        root = branch._relax(s, _Node(0.0, 0, 0, 0.0, ()), s.forward(()))
+        assert root is not None
+        _, x, deviation = root
+        for c in s.children(()):
+            opts = s.forward((c,))
+            if x is None or not branch._fits(s, x, opts):
+                continue
+            branch.memory = type(branch.memory)()  # a solve from scratch
+            own = branch._relax(s, _Node(0.0, -1, 1, 0.0, (c,)), opts)
+            assert own is not None
+            assert own[2] == pytest.approx(deviation, rel=1e-4, abs=1e-7)
+            reused += 1
+    assert reused >= 3

@@ -45,3 +45,37 @@ def test_a_larger_margin_gives_a_plan_deeper_inside_the_region(scenes, params, s
             assert b.margin >= 2e-3 / 2 - 1e-9
             assert b.cost >= a.cost - 1e-9  # asking more cannot cost less
     assert deeper >= 3
+
+
+def test_a_solution_costing_the_cutoff_or_more_is_not_checked(scenes, params, solvers, monkeypatch):
+    import numpy as np
+
+    from fapa.adaptation.check import Checker
+    from fapa.adaptation.strategy import NOT_BETTER
+
+    rng = np.random.default_rng(11)
+    fapa = solvers["two-patches"]["f-fapa"]
+    checks = []
+    check = Checker.check
+
+    def counted(checker, *args, **kwargs):
+        checks.append(1)
+        return check(checker, *args, **kwargs)
+
+    monkeypatch.setattr(Checker, "check", counted)
+    compared = 0
+    for _ in range(20):
+        case = kicked(rng, "two-patches", scenes, params, vmax=0.25, t_lo=2.0, t_hi=6.0)
+        problem = fapa.build(case.state, case.plan, case.candidate, case.t)
+        full = fapa.solve(problem)
+        if not full.found or full.cost < 1e-6:
+            continue
+        checks.clear()
+        above = fapa.solve(problem, cutoff=full.cost + 1.0)
+        assert above.found and above.cost == full.cost and checks
+        checks.clear()
+        cut = fapa.solve(problem, cutoff=0.999 * full.cost)
+        assert not cut.found and NOT_BETTER in cut.status and not checks
+        assert cut.x is not None and math.isnan(cut.cost)
+        compared += 1
+    assert compared >= 5

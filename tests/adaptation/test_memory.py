@@ -1,0 +1,87 @@
+"""What one search leaves the next: the same plans with fewer solves; impossible stays impossible."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from helpers import nominal_states
+
+from fapa.adaptation import make_fapa
+from fapa.adaptation.memory import IMPOSSIBLE, SearchMemory, geometric_violation
+from fapa.mpc import LipState
+
+from .stones import stones
+
+
+@pytest.fixture(scope="module")
+def stone_world(template, params):
+    world, plan = stones(template)
+    return world, plan, nominal_states(plan, params)
+
+
+def _pushed(traj, k, kick, ang):
+    t, st = traj[k]
+    dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
+    return t, LipState(st.com, st.com_velocity + dv, st.zmp)
+
+
+def test_searches_at_one_footstep_return_what_fresh_ones_do_with_fewer_solves(
+    template, params, stone_world
+):
+    world, plan, traj = stone_world
+    kept = make_fapa(template, world, params, "v-fapa")
+    fresh = make_fapa(template, world, params, "v-fapa")
+    solves = {"kept": 0, "fresh": 0}
+    found = impossible = 0
+    for k0, ang in ((451, 3.6), (520, 0.9), (650, 2.2)):
+        for j in range(6):  # ticks 20 ms apart within one step, the same push
+            t, state = _pushed(traj, k0 + 2 * j, 0.14, ang)
+            a = kept.adapt(state, plan, plan, t)
+            fresh.memory = SearchMemory()
+            b = fresh.adapt(state, plan, plan, t)
+            assert a.l == b.l and a.found == b.found, (a.status, b.status)
+            if a.found:
+                found += 1
+                assert a.patches == b.patches, (a.status, b.status)
+                assert a.cost == pytest.approx(b.cost, rel=1e-4, abs=1e-8)
+            solves["kept"] += a.solves
+            solves["fresh"] += b.solves
+        impossible += sum(v > IMPOSSIBLE for v in kept.memory.impossible.values())
+    assert found >= 6
+    assert solves["kept"] < 0.8 * solves["fresh"]
+    assert impossible  # some choices were found impossible on the way
+
+
+def test_a_choice_found_impossible_has_no_plan_in_another_state(template, params, stone_world):
+    world, plan, traj = stone_world
+    fapa = make_fapa(template, world, params, "v-fapa")
+    t, state = _pushed(traj, 451, 0.16, 3.6)
+    fapa.adapt(state, plan, plan, t)
+    impossible = [
+        key[-1]
+        for key, v in fapa.memory.impossible.items()
+        if v > IMPOSSIBLE and isinstance(key[-1][0], int)
+    ]
+    assert impossible  # leaves (not relaxations) found impossible
+    t2, st2 = traj[455]  # unpushed, 40 ms later: the same footstep l
+    problem = fapa.build(st2, plan, plan, t2)
+    assert problem.l == fapa.memory.l
+    rho = fapa.params.elastic_weight * 100
+    for combo in impossible:
+        sub = fapa.with_patches(problem, combo)
+        assert not fapa.solve(sub).found
+        assert geometric_violation(fapa.nlps, sub, "sqp", rho, sub.x0) > IMPOSSIBLE
+    # The nominal plan's own patches are possible.
+    assert geometric_violation(fapa.nlps, problem, "sqp", rho, problem.x0) <= IMPOSSIBLE
+
+
+def test_the_memory_forgets_when_the_current_footstep_changes():
+    memory = SearchMemory()
+    memory.at(3).keep(("leaf", (1, 2)), np.zeros(4))
+    memory.at(3).mark(("x",), 0.1)
+    assert memory.at(3).start(("leaf", (1, 2))) is not None
+    assert memory.at(3).violation(("x",)) == 0.1
+    assert memory.at(4).start(("leaf", (1, 2))) is None
+    assert memory.violation(("x",)) is None
