@@ -59,8 +59,10 @@ log = logging.getLogger(__name__)
 
 INFEASIBLE = nlp_solve.ESCALATE
 """A relaxation whose least violation reaches this [m] prunes its node."""
-RELAX_LEAVES = 3
-"""A node with fewer reachable leaves has them solved without a relaxation."""
+RELAX_LEAVES = 8
+"""A node with fewer reachable leaves has them solved without a relaxation (a relaxation
+costs about one leaf solve and prunes its node a fraction of the time: on the stepping
+stones of the benchmark, 8 needs 10-35 % fewer NLP solves per search than 3)."""
 
 
 @dataclass(order=True)
