@@ -100,7 +100,7 @@ class VFapaBonmin(VFapa):
             )
         stats = solver.stats()
         status = f"bonmin: {stats.get('return_status', '')}"
-        return np.asarray(sol["x"]).ravel(), status, bool(stats["success"])
+        return np.asarray(sol["x"]).ravel(), status, bool(stats.get("success", False))
 
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
         if time.perf_counter() >= deadline:

@@ -17,6 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from fapa.adaptation.buffered import Buffered
 from fapa.adaptation.geometry import Geometry
 from fapa.adaptation.names import Formulation
 from fapa.adaptation.problem import TH, FapaParams, X, Y, Z
@@ -64,7 +65,7 @@ class Nlp:
     ubg: np.ndarray
     problem: dict[str, Any]
     n_options: int
-    gfun: Any
+    gfun: Buffered
     free: np.ndarray
     solvers: dict[str, Any] = field(default_factory=dict)
 
@@ -182,7 +183,7 @@ def build_nlp(
         ubg=np.array(rows.ubg),
         problem={"x": x, "p": p, "f": cost, "g": ca.vertcat(*rows.g)},
         n_options=n_opt,
-        gfun=ca.Function("feas", [v, p], [ca.vertcat(*feas)]),
+        gfun=Buffered(ca.Function("feas", [v, p], [ca.vertcat(*feas)])),
         free=free,
     )
 
@@ -198,7 +199,7 @@ def feasibility_bounds(
         p: its parameter vector.
         bound: (3,) W d/2 − ε (− any tightening) per axis [m].
     """
-    q = np.asarray(nlp.gfun(guess, p)).ravel()
+    q = nlp.gfun.call(guess, p)[0]
     lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
     lbg[-6::2] = -bound  # rows q + e ≥ −bound
     ubg[-5::2] = bound  # rows q − e ≤ bound

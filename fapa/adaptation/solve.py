@@ -102,7 +102,7 @@ def run_nlp(
     full[free] = x[: free.size]
     status = str(stats.get("return_status", ""))
     # A vanishing SQP step means the QP model is stationary: converged.
-    success = bool(stats["success"]) or status == "Search_Direction_Becomes_Too_Small"
+    success = bool(stats.get("success", False)) or status == "Search_Direction_Becomes_Too_Small"
     return NlpRun(full, x[free.size : free.size + n_e], status, success)
 
 

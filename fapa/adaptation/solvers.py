@@ -17,6 +17,7 @@ from typing import Any
 
 import casadi as ca
 
+from fapa.adaptation.buffered import Buffered
 from fapa.adaptation.geometry import Geometry
 from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.nlp import Nlp, build_nlp
@@ -157,11 +158,12 @@ class NlpLibrary:
             log.debug("built FAPA NLP %s in %.1f ms", key, 1e3 * (time.perf_counter() - t0))
         return self._nlps[key]
 
-    def solver(self, nlp: Nlp, name: NlpSolver) -> Any:
-        """The CasADi solver ``name`` of a built NLP, made on first use."""
+    def solver(self, nlp: Nlp, name: NlpSolver) -> Buffered:
+        """The CasADi solver ``name`` of a built NLP, made on first use (called through its
+        buffer, :mod:`fapa.adaptation.buffered`)."""
         if name not in nlp.solvers:
             t0 = time.perf_counter()
-            nlp.solvers[name] = MAKERS[name](nlp, self.params)
+            nlp.solvers[name] = Buffered(MAKERS[name](nlp, self.params))
             ms = 1e3 * (time.perf_counter() - t0)
             log.debug("created %s for FAPA NLP (%d, %d) in %.1f ms", name, nlp.n, nlp.tail, ms)
         return nlp.solvers[name]

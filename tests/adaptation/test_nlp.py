@@ -14,7 +14,7 @@ def _rows_at_current_plan(fapa, problem):
     full = problem.current.T.ravel()
     values = dict(problem.values, rho=np.array([1.0]), known=full)
     p = nlp.symbols.pack(values)
-    q = np.asarray(nlp.gfun(full[nlp.free], p)).ravel()
+    q = nlp.gfun.call(full[nlp.free], p)[0]
     gfun = ca.Function("g", [nlp.problem["x"], nlp.problem["p"]], [nlp.problem["g"]])
     g = np.asarray(gfun(np.concatenate([full[nlp.free], np.zeros(nlp.n_slacks)]), p)).ravel()
     return nlp, q, g
