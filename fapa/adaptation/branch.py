@@ -182,7 +182,12 @@ class VFapaBranch(VFapa):
         return (*super().nlp_solvers, ("relaxed", self.attempts[0]))
 
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
-        reach = self.reach.filter(problem, self.options(problem))
+        options = self.options(problem)
+        memory = self.memory.at(problem.l)
+        where = geometry_key(problem, tuple(tuple(o) for o in options))
+        reach = memory.reach.get(where)
+        if reach is None:  # the same for every search at this footstep with these options
+            reach = memory.reach[where] = self.reach.filter(problem, options)
         empty = [problem.l + i + 1 for i, o in enumerate(reach.options) if not o]
         if empty:
             msg = f"infeasible: footstep {empty[0]} reaches none of its patches"

@@ -7,6 +7,9 @@ l (18) and nearly the same state:
 - the last NLP solution of each leaf and relaxation is where the next solve
   of the same NLP starts (a guess only: clipped to the bounds and moved into
   the patches first);
+- the reachability prefilter's options (:mod:`fapa.adaptation.reach`)
+  depend only on the pose of footstep l, the footsteps (20) fixes and the
+  candidate's patches;
 - an assignment (or a relaxation of a partial one) whose kinematic region
   (12), yaw bounds and patches (14) cannot hold together, whatever the
   state, stays impossible: the geometric test (:func:`geometric_violation`)
@@ -26,6 +29,7 @@ import numpy as np
 from fapa.adaptation import solve as nlp_solve
 from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.problem import TH, FapaProblem, X
+from fapa.adaptation.reach import Reachable
 from fapa.adaptation.solvers import NlpLibrary
 
 IMPOSSIBLE = 1e-6
@@ -69,6 +73,8 @@ class SearchMemory:
         self.l = -1
         self.starts: dict[Hashable, np.ndarray] = {}
         self.impossible: dict[Hashable, float] = {}
+        self.reach: dict[Hashable, Reachable] = {}
+        """The reachability prefilter's result per pose of footstep l and options."""
 
     def at(self, l: int) -> SearchMemory:
         """Itself, emptied if the current footstep is no longer ``l``."""
@@ -76,6 +82,7 @@ class SearchMemory:
             self.l = l
             self.starts.clear()
             self.impossible.clear()
+            self.reach.clear()
         return self
 
     def start(self, key: Hashable) -> np.ndarray | None:
