@@ -18,12 +18,19 @@ in direction (−2, −1, 0).
    factor of the runs.
 2. Tolerated push. On the stones world of about 7 patches per footstep, the
    largest magnitude survived in 8 directions (bisection to ``--tol``), the
-   enumeration and the branch and bound side by side (bonmin on
-   ``--bonmin-directions`` of them).
+   enumeration, the branch and bound and the branch and bound without a
+   budget side by side (bonmin only if asked with ``--push-methods``: on
+   this world its runs take hours).
+3. Against the targets: on the worlds of at least 6 patches per footstep,
+   the branch and bound's mean, p95 and max call, its smallest real-time
+   factor, and its tolerated push over the enumeration's.
 
 Writes ``experiments/vfapa/bench.json``, ``bench.md`` (the tables) and
-``patches.png``. Timings depend on the machine's load: the load average is
-printed and recorded.
+``patches.png``, and prints the tables. Timings depend on the machine's
+load: the load average is printed and recorded. The enumeration has no
+budget, so what it survives does not depend on the machine:
+``--reuse-exhaustive`` takes its tolerated pushes from ``bench.json``
+instead of bisecting again (its call times are measured again anyway).
 
     python experiments/bench_vfapa_patches.py [--jobs 1] [--tol 0.5] [--only time|push|report]
 """
@@ -216,27 +223,37 @@ def _timing(args: tuple[str, str, float]) -> dict[str, Any]:
     }
 
 
-def time_phase(scenes: dict[str, str], jobs: int, tol: float, bonmin_patches: float) -> dict:
+def time_phase(
+    scenes: dict[str, str], jobs: int, tol: float, bonmin_patches: float, known: dict[str, float]
+) -> dict:
+    """``known``: the enumeration's tolerated push per world, when reused."""
     ppf = {w: patches_per_footstep(s) for w, s in scenes.items()}
     print("patches per footstep:", {w: round(v, 1) for w, v in ppf.items()}, flush=True)
     with ProcessPoolExecutor(jobs) as pool:
-        m_ex = dict(
-            zip(
-                scenes,
-                pool.map(
-                    tolerated,
-                    scenes.values(),
-                    ["exhaustive"] * len(scenes),
-                    [DIRECTION] * len(scenes),
-                    [40.0] * len(scenes),
-                    [tol] * len(scenes),
-                ),
-                strict=True,
+        m_ex = (
+            {w: known[w] for w in scenes}
+            if all(w in known for w in scenes)
+            else dict(
+                zip(
+                    scenes,
+                    pool.map(
+                        tolerated,
+                        scenes.values(),
+                        ["exhaustive"] * len(scenes),
+                        [DIRECTION] * len(scenes),
+                        [40.0] * len(scenes),
+                        [tol] * len(scenes),
+                    ),
+                    strict=True,
+                )
             )
         )
         print("exhaustive tolerates:", m_ex, flush=True)
         jobs_list = [
-            (w, m) for w in scenes for m in METHODS if m != "bonmin" or ppf[w] <= bonmin_patches
+            (w, m)
+            for w in scenes
+            for m in TIME_METHODS
+            if m != "bonmin" or ppf[w] <= bonmin_patches
         ]
         results = pool.map(_timing, [(scenes[w], m, m_ex[w]) for w, m in jobs_list])
         table: dict[str, dict[str, Any]] = {w: {} for w in scenes}
@@ -258,19 +275,23 @@ def push_phase(
     methods: list[str],
     few: dict[str, int],
     which: list[int],
+    known: dict[str, dict[str, float]],
 ) -> dict:
     """Tolerated pushes in the directions 45 k° (k in ``which``); ``few``: methods run
-    on their first directions only."""
+    on their first directions only; ``known``: results reused (method → direction → value)."""
     directions = [
         (round(math.cos(k * math.pi / 4), 6), round(math.sin(k * math.pi / 4), 6), 0.0)
         for k in which
     ]
     todo = [
-        (m, d) for m in methods for i, d in enumerate(directions) if i < few.get(m, len(directions))
+        (m, d)
+        for m in methods
+        for i, d in enumerate(directions)
+        if i < few.get(m, len(directions)) and str(d) not in known.get(m, {})
     ]
     with ProcessPoolExecutor(jobs) as pool:
         got = pool.map(_push, [(scenes[PUSH_WORLD], m, d, tol) for m, d in todo])
-        out: dict[str, dict[str, float]] = {m: {} for m in methods}
+        out: dict[str, dict[str, float]] = {m: dict(known.get(m, {})) for m in methods}
         for (m, d), v in zip(todo, got, strict=True):
             out[m][str(d)] = v
             print(f"{PUSH_WORLD} {m:17s} {d}: {v:.2f} m/s²", flush=True)
@@ -340,7 +361,53 @@ def tables(data: dict) -> str:
                 + " |"
             )
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + targets(data))
+
+
+MANY = 6.0
+"""Patches per footstep from which the targets apply."""
+
+
+def targets(data: dict) -> list[str]:
+    """The branch and bound against the targets, on the worlds of at least :data:`MANY` patches."""
+    lines = []
+    if "time" in data:
+        t = data["time"]
+        lines += [
+            f"Branch and bound on the worlds of at least {MANY:g} patches per footstep "
+            "(targets: mean ≤ 5 ms, p95 ≤ 15 ms, max ≤ 25 ms, RTF ≥ 15):",
+            "",
+            "| world | mean [ms] | p95 [ms] | max [ms] | min RTF | met |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for w, per in t["times"].items():
+            r = per.get("branch and bound")
+            if r is None or t["patches_per_footstep"][w] < MANY:
+                continue
+            met = [r["mean"] <= 5, r["p95"] <= 15, r["max"] <= 25, r["rtf_min"] >= 15]
+            names = ("mean", "p95", "max", "RTF")
+            verdict = (
+                "all"
+                if all(met)
+                else "not " + ", ".join(n for n, m in zip(names, met, strict=True) if not m)
+            )
+            lines.append(
+                f"| {w} | {r['mean']:.2f} | {r['p95']:.2f} | {r['max']:.2f} | {r['rtf_min']:.1f} "
+                f"| {verdict} |"
+            )
+        lines.append("")
+    tol = data.get("push", {}).get("tolerated", {})
+    if "exhaustive" in tol and "branch and bound" in tol:
+        ex, bb = tol["exhaustive"], tol["branch and bound"]
+        ds = [d for d in bb if d in ex]
+        within = sum(bb[d] >= 0.95 * ex[d] for d in ds)
+        lines += [
+            f"Tolerated push: the branch and bound within 5 % of the enumeration in {within} "
+            f"of {len(ds)} directions (target: all), "
+            f"{sum(bb[d] for d in ds) / max(sum(ex[d] for d in ds), 1e-9):.3f} of it in total.",
+            "",
+        ]
+    return lines
 
 
 def plot(data: dict, path: Path) -> None:
@@ -353,7 +420,7 @@ def plot(data: dict, path: Path) -> None:
     if "time" in data:
         t, ax = data["time"], axes[0]
         worlds = sorted(t["times"], key=lambda w: t["patches_per_footstep"][w])
-        for m, color in zip(METHODS, ("tab:red", "tab:blue", "tab:green"), strict=True):
+        for m, color in zip(TIME_METHODS, ("tab:red", "tab:blue", "tab:green"), strict=True):
             ws = [w for w in worlds if m in t["times"][w]]
             x = [t["patches_per_footstep"][w] for w in ws]
             for stat, style in (("mean", "o-"), ("p95", "s--"), ("max", "^:")):
@@ -391,13 +458,13 @@ def main() -> None:
     ap.add_argument(
         "--only", choices=("time", "push", "report"), default=None, help="report: from bench.json"
     )
-    ap.add_argument("--bonmin-patches", type=float, default=7.5, help="bonmin up to this many")
+    ap.add_argument("--bonmin-patches", type=float, default=3.5, help="bonmin up to this many")
     ap.add_argument("--bonmin-directions", type=int, default=2, help="bonmin's push directions")
     ap.add_argument(
         "--push-methods",
         nargs="+",
         choices=list(METHODS),
-        default=["exhaustive", "branch and bound", "bonmin"],
+        default=["exhaustive", "branch and bound", "branch and bound, no budget"],
         help="methods of the tolerated-push phase",
     )
     ap.add_argument(
@@ -407,18 +474,31 @@ def main() -> None:
         default=list(range(8)),
         help="push directions of the tolerated-push phase, k for 45 k degrees",
     )
+    ap.add_argument(
+        "--reuse-exhaustive",
+        action="store_true",
+        help="the enumeration's tolerated pushes from bench.json (they do not depend on the load)",
+    )
     args = ap.parse_args()
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
     print(f"load average at start {load0:.2f} ({os.cpu_count()} CPUs)", flush=True)
     scenes = write_worlds()
+    path = OUT / "bench.json"  # the other phase's results, if any, are kept
+    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    limits, pushes = {}, {}
+    if args.reuse_exhaustive:
+        limits = data.get("time", {}).get("exhaustive_tolerates", {})
+        ex = data.get("push", {}).get("tolerated", {}).get("exhaustive", {})
+        pushes = {"exhaustive": ex} if ex else {}
+        print("reused from bench.json: the enumeration's tolerated pushes", limits, ex)
     new: dict[str, Any] = {}
     if args.only in (None, "time"):
-        new["time"] = time_phase(scenes, args.jobs, args.tol, args.bonmin_patches)
+        new["time"] = time_phase(scenes, args.jobs, args.tol, args.bonmin_patches, limits)
     if args.only in (None, "push"):
         few = {"bonmin": args.bonmin_directions}
         new["push"] = push_phase(
-            scenes, args.jobs, args.tol, args.push_methods, few, args.directions
+            scenes, args.jobs, args.tol, args.push_methods, few, args.directions, pushes
         )
     load1 = os.getloadavg()[0]
     for phase in new:
@@ -429,8 +509,6 @@ def main() -> None:
             "wall_s": round(time.perf_counter() - t0, 1),
             "jobs": args.jobs,
         }
-    path = OUT / "bench.json"  # the other phase's results, if any, are kept
-    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
     if "push" in new and "push" in data:  # the methods run before stay
         new["push"]["tolerated"] = {**data["push"]["tolerated"], **new["push"]["tolerated"]}
     data.update(new)
