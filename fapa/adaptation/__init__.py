@@ -14,8 +14,10 @@ branch and bound within a deadline), :class:`VFapaSearch` (enumeration) or
 :mod:`~fapa.adaptation.problem` and :mod:`~fapa.adaptation.build` (bounds
 (13), (18)–(20)), the NLP's terms (cost, (12), (14), (16)–(17), (21)) in
 :mod:`~fapa.adaptation.terms` stacked by :mod:`~fapa.adaptation.nlp`, the
-CasADi solvers in :mod:`~fapa.adaptation.solvers`, the independent check of
-every solution (eq. (9) on the overridden plan) in
+CasADi solvers in :mod:`~fapa.adaptation.solvers` (called through their
+buffers, :mod:`~fapa.adaptation.buffered`), what the branch and bound's
+searches at one footstep share in :mod:`~fapa.adaptation.memory`, the
+independent check of every solution (eq. (9) on the overridden plan) in
 :mod:`~fapa.adaptation.check`, FAPA in the run loop in
 :mod:`~fapa.adaptation.loop`.
 """

@@ -4,31 +4,42 @@ The options of each footstep l+1 .. l+F' (its candidate's patch and the
 adjacent ones) are first reduced to those it can reach, with which option of
 each footstep can follow which of the previous one
 (:mod:`fapa.adaptation.reach`). A node of the tree assigns the first d
-footsteps, and has no child that cannot follow; its bound is the larger of
+footsteps, and has no child that cannot follow; its completions use, per
+footstep, only the options reachable from its assignment (:meth:`_Search.forward`).
+Its bound is the largest of
 
 - the separable bound of :meth:`VFapa.lower_bounds` over its completions
   not solved yet (2 w_b per changed footstep, the distance of each
   candidate to its patch);
-- the deviation cost of the convex relaxation of the remaining choices
-  (:mod:`fapa.adaptation.relax`), solved by the first NLP solver for a node
-  with at least :data:`RELAX_LEAVES` reachable leaves, which also prunes the
-  node when even the relaxation is clearly infeasible (least violation ≥ 2 mm).
+- the deviation cost of the convex relaxation of the remaining choices over
+  those options (:mod:`fapa.adaptation.relax`), plus 2 w_b per footstep
+  whose candidate's patch is not among them, solved by the first NLP solver
+  for a node with at least :data:`RELAX_LEAVES` reachable leaves. A child
+  whose parent's relaxed solution satisfies its own relaxation has that
+  solution as its own (no solve). A relaxation whose least violation stays
+  ≥ 2 mm with a hundred times the elastic weight prunes its node.
 
-A leaf is the F-FAPA solve of its assignment (with the independent check).
-Nodes are expanded best first by an estimate: the parent's relaxed cost plus
-the cost of moving the relaxed footstep onto the child's patch; a node whose
-bound reaches the best verified cost is dropped. The previous solution's
-assignment (the patches of the current plan) is solved first, so that a plan
-that still works is found at once and bounds the rest; until a plan is
-found, each relaxation is also rounded to the reachable assignment nearest
-to it (a dive), solved at once.
+A leaf is the F-FAPA solve of its assignment (with the independent check); a
+solution that costs at least the incumbent is not checked
+(:meth:`~fapa.adaptation.strategy.Fapa.solve`'s cutoff). Nodes are expanded
+best first by an estimate: the parent's relaxed cost plus the cost of moving
+the relaxed footstep onto the child's patch; a node whose bound reaches the
+best verified cost is dropped. The previous solution's assignment (the
+patches of the current plan) is solved first, so that a plan that still
+works is found at once and bounds the rest; until a plan is found, each
+relaxation is also rounded to the reachable assignment nearest to it (a
+dive), solved at once. The searches at one footstep share what
+:mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution,
+and a choice of patches whose (12)/(14) cannot hold without (21) is skipped.
 
-What is exact and what is not: the prefilter, the separable bound and the
-pruning by the incumbent are exact. The relaxation is convex in the patch
-choice but the NLP is not (bilinear position × timing terms of (21)), so its
-local solve is a lower bound and an infeasibility proof only up to that
-local solve, as are the F-FAPA solves the enumeration
-(:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies on. Without a deadline
+What is exact and what is not: the prefilter, the forward options, the
+separable bound, the reuse of a parent's relaxed solution, the cutoff and
+the pruning by the incumbent are exact. The relaxation is convex in the
+patch choice but the NLP is not (bilinear position × timing terms of (21)),
+so its local solve is a lower bound and an infeasibility proof only up to
+that local solve, as are the geometric test of the memory and the F-FAPA
+solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
+on; a warm start changes where those local solves begin. Without a deadline
 the search is otherwise complete; with one it is anytime: when the deadline
 comes it returns the best verified plan found, or a failure saying the
 budget was spent — never an unchecked plan, and no NLP solve starts after
