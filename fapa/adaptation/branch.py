@@ -70,10 +70,12 @@ log = logging.getLogger(__name__)
 
 INFEASIBLE = nlp_solve.ESCALATE
 """A relaxation whose least violation reaches this [m] prunes its node."""
-RELAX_LEAVES = 8
-"""A node with fewer reachable leaves has them solved without a relaxation (a relaxation
-costs about one leaf solve and prunes its node a fraction of the time: on the stepping
-stones of the benchmark, 8 needs 10-35 % fewer NLP solves per search than 3)."""
+RELAX_LEAVES = 9
+"""A node with fewer reachable leaves has them solved without a relaxation. A relaxation
+costs about one leaf solve and prunes its node only a fraction of the time: at the
+enumeration's largest pushes, 9 needs 10-35 % fewer NLP solves per search than 3 on the
+benchmark's stepping stones and stairs, and on ``two-patches`` (at most 2 x 2 x 2
+leaves) as few as the enumeration."""
 
 
 @dataclass(order=True)
