@@ -29,8 +29,9 @@ patches of the current plan) is solved first, so that a plan that still
 works is found at once and bounds the rest; until a plan is found, each
 relaxation is also rounded to the reachable assignment nearest to it (a
 dive), solved at once. The searches at one footstep share what
-:mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution,
-and a choice of patches whose (12)/(14) cannot hold without (21) is skipped.
+:mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution
+(with the larger elastic weight if that solve had needed it), and a choice of
+patches whose (12)/(14) cannot hold without (21) is skipped.
 
 What is exact and what is not: the prefilter, the forward options, the
 separable bound, the reuse of a parent's relaxed solution, the cutoff and
@@ -39,7 +40,9 @@ patch choice but the NLP is not (bilinear position × timing terms of (21)),
 so its local solve is a lower bound and an infeasibility proof only up to
 that local solve, as are the geometric test of the memory and the F-FAPA
 solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
-on; a warm start changes where those local solves begin. Without a deadline
+on; a warm start changes where those local solves begin (on the
+benchmark's ``two-patches`` the tolerated push differs from the
+enumeration's by one bisection step, 26.25 against 26.56 m/s²). Without a deadline
 the search is otherwise complete; with one it is anytime: when the deadline
 comes it returns the best verified plan found, or a failure saying the
 budget was spent — never an unchecked plan, and no NLP solve starts after
@@ -235,16 +238,17 @@ class VFapaBranch(VFapa):
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
             return
-        start = memory.start(("leaf", combo))
-        guess = guess if start is None else start
+        start, high = memory.start(("leaf", combo)), False
+        if start is not None:
+            guess, high = start
         if guess is not None:
             sub = self.builder.with_patches(p, combo, guess)
         elif combo != p.patches:
             sub = self.with_patches(p, combo)
         else:
             sub = p
-        res = self.solve(sub, s.deadline, s.incumbent)
-        memory.keep(("leaf", combo), res.x)
+        res = self.solve(sub, s.deadline, s.incumbent, escalated=high)
+        memory.keep(("leaf", combo), res.x, res.escalated)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves
@@ -361,30 +365,39 @@ class VFapaBranch(VFapa):
             s.impossible += 1
             return None
         start = memory.start(key)
-        guess = node.guess if start is None else start
+        guess, high = (node.guess, False) if start is None else start
         rp = self.relaxation.problem(s.problem, opts, node.assigned, guess)
         rho, limit = self.params.elastic_weight, self._bound(np.zeros(3))
+        rho *= nlp_solve.ESCALATE_FACTOR if high else 1.0
         name = self.attempts[0]
         run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, form="relaxed")
-        memory.keep(key, run.x if run.success else None)
         s.solves += 1
         s.relaxations += 1
-        if run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
+        infeasible = (
+            run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE
+        )
+        if infeasible and not high:
             # Infeasible, or ρ below a multiplier: the violation must hold with 100 ρ.
             if s.late():
+                memory.keep(key, run.x)
                 return node.bound, None, None
             rho *= nlp_solve.ESCALATE_FACTOR
+            high = True
             run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, run.x, form="relaxed")
             s.solves += 1
-            if run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
-                log.debug("relaxation %s: infeasible", node.assigned)
-                geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
-                if known is None and geometric and not s.late():  # can (12)/(14) hold?
-                    v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
-                    s.solves += 1
-                    if np.isfinite(v):
-                        memory.mark(where, v)
-                return None
+            infeasible = (
+                run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE
+            )
+        memory.keep(key, run.x if run.success else None, high)
+        if infeasible:
+            log.debug("relaxation %s: infeasible", node.assigned)
+            geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
+            if known is None and geometric and not s.late():  # can (12)/(14) hold?
+                v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
+                s.solves += 1
+                if np.isfinite(v):
+                    memory.mark(where, v)
+            return None
         if not run.success:
             return node.bound, None, None  # no information: keep the parent's bound
         vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))

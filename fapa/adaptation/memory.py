@@ -6,7 +6,9 @@ l (18) and nearly the same state:
 
 - the last NLP solution of each leaf and relaxation is where the next solve
   of the same NLP starts (a guess only: clipped to the bounds and moved into
-  the patches first);
+  the patches first), with the elastic weight that solve ended with: a
+  barely infeasible solve is retried with a hundred times ρ, and starting
+  there from the retry's last solution spares the first solve;
 - the reachability prefilter's options (:mod:`fapa.adaptation.reach`)
   depend only on the pose of footstep l, the footsteps (20) fixes and the
   candidate's patches;
@@ -71,7 +73,7 @@ class SearchMemory:
 
     def __init__(self) -> None:
         self.l = -1
-        self.starts: dict[Hashable, np.ndarray] = {}
+        self.starts: dict[Hashable, tuple[np.ndarray, bool]] = {}
         self.impossible: dict[Hashable, float] = {}
         self.reach: dict[Hashable, Reachable] = {}
         """The reachability prefilter's result per pose of footstep l and options."""
@@ -85,15 +87,16 @@ class SearchMemory:
             self.reach.clear()
         return self
 
-    def start(self, key: Hashable) -> np.ndarray | None:
-        """The last solution of an NLP (None: not solved at this footstep)."""
+    def start(self, key: Hashable) -> tuple[np.ndarray, bool] | None:
+        """The last solution of an NLP and whether it took the larger elastic weight
+        (None: not solved at this footstep)."""
         return self.starts.get(key)
 
-    def keep(self, key: Hashable, x: np.ndarray | None) -> None:
+    def keep(self, key: Hashable, x: np.ndarray | None, escalated: bool = False) -> None:
         if x is not None:
             if len(self.starts) >= LIMIT:
                 self.starts.clear()
-            self.starts[key] = x
+            self.starts[key] = (x, escalated)
 
     def violation(self, key: Hashable) -> float | None:
         """The least violation of (12)/(14) known for an assignment (None: unknown)."""

@@ -154,6 +154,8 @@ class AdaptResult:
         x: the full (6n,) decision vector of the last NLP solve, found or
             not (None without one): where a later solve of the same
             assignment can start.
+        escalated: that solve used the larger elastic weight of a retry
+            (:data:`fapa.adaptation.solve.ESCALATE_FACTOR` times ρ).
     """
 
     found: bool
@@ -167,6 +169,7 @@ class AdaptResult:
     solves: int
     margin: float = math.nan
     x: np.ndarray | None = None
+    escalated: bool = False
 
     @classmethod
     def failure(cls, problem: FapaProblem, status: str, solves: int, t0: float) -> AdaptResult:

@@ -55,6 +55,7 @@ class _Try:
     margins: np.ndarray | None = None
     final: bool = False  # the problem is infeasible: no other solver is tried
     x: np.ndarray | None = None  # the last NLP solve's decision vector
+    escalated: bool = False  # ... made with the larger elastic weight
 
 
 class Fapa(abc.ABC):
@@ -202,7 +203,11 @@ class Fapa(abc.ABC):
     # ------------------------------------------------------------------ F-FAPA solve
 
     def solve(
-        self, problem: FapaProblem, deadline: float = math.inf, cutoff: float = math.inf
+        self,
+        problem: FapaProblem,
+        deadline: float = math.inf,
+        cutoff: float = math.inf,
+        escalated: bool = False,
     ) -> AdaptResult:
         """Solve the F-FAPA problem of the patches of ``problem``; never raises on solver failure.
 
@@ -211,8 +216,11 @@ class Fapa(abc.ABC):
         NLP solve starts after ``deadline`` (``time.perf_counter()`` [s]).
         A solution whose cost (:meth:`cost`) is at least ``cutoff`` ends the
         solve unchecked, with ``found=False`` and :data:`NOT_BETTER` in the
-        status: checking it, or tightening (21) (which can only raise its
-        cost), could not give a plan below the cutoff.
+        status: checking it, or tightening (21) (which shrinks the feasible
+        set), could not give a plan below the cutoff. ``escalated``: start
+        with the elastic weight a barely infeasible solve is retried with
+        (where the last solve of this assignment ended, when it started from
+        the last solution: the retry's answer without the first solve).
         """
         t0 = time.perf_counter()
         impossible = self.geometry.unreachable(problem)
@@ -220,36 +228,43 @@ class Fapa(abc.ABC):
             return AdaptResult.failure(problem, f"infeasible: {impossible}", 0, t0)
         solves = 0
         statuses: list[str] = []
-        x = None
+        x, last = None, False
         for name in self.attempts:
-            attempt = self._attempt(problem, name, deadline, cutoff)
+            attempt = self._attempt(problem, name, deadline, cutoff, escalated)
             solves += attempt.solves
             statuses.append(attempt.status)
-            x = attempt.x if attempt.x is not None else x
+            if attempt.x is not None:
+                x, last = attempt.x, attempt.escalated
             if attempt.steps is not None:
                 res = self.verified(
                     problem, attempt.steps, attempt.margins, "; ".join(statuses), solves, t0
                 )
-                return replace(res, x=x)
+                return replace(res, x=x, escalated=last)
             if attempt.final:
                 break
-        return replace(AdaptResult.failure(problem, "; ".join(statuses), solves, t0), x=x)
+        failure = AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
+        return replace(failure, x=x, escalated=last)
 
     def _bound(self, tighten: np.ndarray) -> np.ndarray:
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
         return self.sums.total * self._half - self.params.margin - tighten
 
     def _attempt(
-        self, problem: FapaProblem, name: NlpSolver, deadline: float, cutoff: float = math.inf
+        self,
+        problem: FapaProblem,
+        name: NlpSolver,
+        deadline: float,
+        cutoff: float = math.inf,
+        escalated: bool = False,
     ) -> _Try:
         """One NLP solver on ``problem``, with its retries; none starts after ``deadline``."""
         if time.perf_counter() >= deadline:
             return _Try(BUDGET_SPENT, 0, final=True)
-        rho = self.params.elastic_weight
+        rho = self.params.elastic_weight * (nlp_solve.ESCALATE_FACTOR if escalated else 1.0)
         run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)))
         solves = 1
         violation = nlp_solve.violation(run.slack, self.params.margin)
-        if run.success and 0.0 < violation < nlp_solve.ESCALATE:
+        if not escalated and run.success and 0.0 < violation < nlp_solve.ESCALATE:
             if time.perf_counter() >= deadline:
                 return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True, x=run.x)
             # Barely infeasible: a multiplier may exceed ρ. Retry with a
@@ -259,18 +274,21 @@ class Fapa(abc.ABC):
             solves += 1
             violation = nlp_solve.violation(run.slack, self.params.margin)
         status = f"{name}: {run.status}"
+        high = rho > self.params.elastic_weight
         if not run.success:
-            return _Try(status, solves, x=run.x)  # the next solver, if any
+            return _Try(status, solves, x=run.x, escalated=high)  # the next solver, if any
         if violation > 0.0:
             which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
             status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
-            return _Try(status, solves, final=True, x=run.x)
+            return _Try(status, solves, final=True, x=run.x, escalated=high)
         if math.isfinite(cutoff):
             cost = self.cost(problem, nlp_solve.subplan_of(problem, run.x))
             if cost >= cutoff - 1e-12:
                 msg = f"{status}; cost {cost:.5f}: {NOT_BETTER}"
-                return _Try(msg, solves, final=True, x=run.x)
-        return self._retighten(problem, name, rho, run, status, solves, deadline)
+                return _Try(msg, solves, final=True, x=run.x, escalated=high)
+        return replace(
+            self._retighten(problem, name, rho, run, status, solves, deadline), escalated=high
+        )
 
     def _retighten(
         self,

@@ -79,3 +79,33 @@ def test_a_solution_costing_the_cutoff_or_more_is_not_checked(scenes, params, so
         assert cut.x is not None and math.isnan(cut.cost)
         compared += 1
     assert compared >= 5
+
+
+def test_a_solve_started_where_an_escalated_one_ended_gives_its_answer(template, params):
+    import numpy as np
+    import pytest
+    from helpers import nominal_states
+
+    from .stones import stones
+
+    world, plan = stones(template)
+    traj = nominal_states(plan, params)
+    fapa = make_fapa(template, world, params, "f-fapa")
+    rng = np.random.default_rng(1)
+    escalated = 0
+    for _ in range(150):
+        t, st = traj[int(rng.integers(300, 800))]
+        ang, kick = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.0, 0.2)
+        dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
+        problem = fapa.build(LipState(st.com, st.com_velocity + dv, st.zmp), plan, plan, t)
+        a = fapa.solve(problem)
+        if not a.escalated:
+            continue
+        escalated += 1
+        again = fapa.builder.with_patches(problem, problem.patches, a.x)
+        b = fapa.solve(again, escalated=True)
+        assert b.escalated and b.found == a.found, (a.status, b.status)
+        if a.found:
+            assert b.cost == pytest.approx(a.cost, rel=1e-4, abs=1e-8)
+            assert b.solves < a.solves  # the first, small-weight solve is spared
+    assert escalated >= 5
