@@ -119,7 +119,10 @@ class _Search:
     def __post_init__(self) -> None:
         self.options = self.reach.options
         self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
-        self.counts = self.reach.completions()
+        self.counts = self.reach.completions
+        self.where = geometry_key(self.problem, ())[:-1]  # + (choice,): a memory key
+        self.root: list[list[int]] | None = None
+        self.root = self.forward(())
 
     @property
     def incumbent(self) -> float:
@@ -151,6 +154,8 @@ class _Search:
 
     def forward(self, assigned: tuple[int, ...]) -> list[list[int]]:
         """Per footstep, the options that the reachable completions of ``assigned`` use."""
+        if not assigned and self.root is not None:
+            return self.root
         out = [[k] for k in assigned]
         if len(assigned) == len(self.options):
             return out
@@ -232,7 +237,7 @@ class VFapaBranch(VFapa):
         """
         s.solved.add(combo)
         p = s.problem
-        memory, where = self.memory.at(p.l), geometry_key(p, combo)
+        memory, where = self.memory.at(p.l), (*s.where, combo)
         known = memory.violation(where)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
@@ -241,7 +246,9 @@ class VFapaBranch(VFapa):
         start, high = memory.start(("leaf", combo)), False
         if start is not None:
             guess, high = start
-        if guess is not None:
+        if guess is not None and combo == p.patches:
+            sub = self.builder.project_guess(replace(p, x0=np.clip(guess, p.lbx, p.ubx)))
+        elif guess is not None:
             sub = self.builder.with_patches(p, combo, guess)
         elif combo != p.patches:
             sub = self.with_patches(p, combo)
@@ -359,7 +366,7 @@ class VFapaBranch(VFapa):
         ``opts``: the options of each footstep the node's completions use.
         """
         key = ("relaxed", node.assigned, *(tuple(o) for o in opts[len(node.assigned) :]))
-        memory, where = self.memory.at(s.problem.l), geometry_key(s.problem, key)
+        memory, where = self.memory.at(s.problem.l), (*s.where, key)
         known = memory.violation(where)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1

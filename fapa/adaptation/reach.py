@@ -17,6 +17,7 @@ dropped.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -63,6 +64,7 @@ class Reachable:
     options: list[list[int]]
     links: list[np.ndarray]
 
+    @functools.cached_property
     def completions(self) -> list[np.ndarray]:
         """Per footstep, the number of reachable continuations from each of its options."""
         counts = [np.ones(len(self.options[-1]))] if self.options else []

@@ -58,4 +58,4 @@ def test_completions_count_the_reachable_assignments(template, params, stone_wor
     for a in range(len(reach.options[0])):
         for b in np.flatnonzero(reach.links[0][a]):
             count += int(np.sum(reach.links[1][b]))
-    assert reach.completions()[0].sum() == count > 0
+    assert reach.completions[0].sum() == count > 0
