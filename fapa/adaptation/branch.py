@@ -4,31 +4,45 @@ The options of each footstep l+1 .. l+F' (its candidate's patch and the
 adjacent ones) are first reduced to those it can reach, with which option of
 each footstep can follow which of the previous one
 (:mod:`fapa.adaptation.reach`). A node of the tree assigns the first d
-footsteps, and has no child that cannot follow; its bound is the larger of
+footsteps, and has no child that cannot follow; its completions use, per
+footstep, only the options reachable from its assignment (:meth:`_Search.forward`).
+Its bound is the largest of
 
 - the separable bound of :meth:`VFapa.lower_bounds` over its completions
   not solved yet (2 w_b per changed footstep, the distance of each
   candidate to its patch);
-- the deviation cost of the convex relaxation of the remaining choices
-  (:mod:`fapa.adaptation.relax`), solved by the first NLP solver for a node
-  with at least :data:`RELAX_LEAVES` reachable leaves, which also prunes the
-  node when even the relaxation is clearly infeasible (least violation ≥ 2 mm).
+- the deviation cost of the convex relaxation of the remaining choices over
+  those options (:mod:`fapa.adaptation.relax`), plus 2 w_b per footstep
+  whose candidate's patch is not among them, solved by the first NLP solver
+  for a node with at least :data:`RELAX_LEAVES` reachable leaves. A child
+  whose parent's relaxed solution satisfies its own relaxation has that
+  solution as its own (no solve). A relaxation whose least violation stays
+  ≥ 2 mm with a hundred times the elastic weight prunes its node.
 
-A leaf is the F-FAPA solve of its assignment (with the independent check).
-Nodes are expanded best first by an estimate: the parent's relaxed cost plus
-the cost of moving the relaxed footstep onto the child's patch; a node whose
-bound reaches the best verified cost is dropped. The previous solution's
-assignment (the patches of the current plan) is solved first, so that a plan
-that still works is found at once and bounds the rest; until a plan is
-found, each relaxation is also rounded to the reachable assignment nearest
-to it (a dive), solved at once.
+A leaf is the F-FAPA solve of its assignment (with the independent check); a
+solution that costs at least the incumbent is not checked
+(:meth:`~fapa.adaptation.strategy.Fapa.solve`'s cutoff). Nodes are expanded
+best first by an estimate: the parent's relaxed cost plus the cost of moving
+the relaxed footstep onto the child's patch; a node whose bound reaches the
+best verified cost is dropped. The previous solution's assignment (the
+patches of the current plan) is solved first, so that a plan that still
+works is found at once and bounds the rest; until a plan is found, each
+relaxation is also rounded to the reachable assignment nearest to it (a
+dive), solved at once. The searches at one footstep share what
+:mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution
+(with the larger elastic weight if that solve had needed it), and a choice of
+patches whose (12)/(14) cannot hold without (21) is skipped.
 
-What is exact and what is not: the prefilter, the separable bound and the
-pruning by the incumbent are exact. The relaxation is convex in the patch
-choice but the NLP is not (bilinear position × timing terms of (21)), so its
-local solve is a lower bound and an infeasibility proof only up to that
-local solve, as are the F-FAPA solves the enumeration
-(:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies on. Without a deadline
+What is exact and what is not: the prefilter, the forward options, the
+separable bound, the reuse of a parent's relaxed solution, the cutoff and
+the pruning by the incumbent are exact. The relaxation is convex in the
+patch choice but the NLP is not (bilinear position × timing terms of (21)),
+so its local solve is a lower bound and an infeasibility proof only up to
+that local solve, as are the geometric test of the memory and the F-FAPA
+solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
+on; a warm start changes where those local solves begin (on the
+benchmark's ``two-patches`` the tolerated push differs from the
+enumeration's by one bisection step, 26.25 against 26.56 m/s²). Without a deadline
 the search is otherwise complete; with one it is anytime: when the deadline
 comes it returns the best verified plan found, or a failure saying the
 budget was spent — never an unchecked plan, and no NLP solve starts after
@@ -47,6 +61,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from fapa.adaptation import solve as nlp_solve
+from fapa.adaptation.memory import IMPOSSIBLE, SearchMemory, geometric_violation, geometry_key
 from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z, footstep_values
 from fapa.adaptation.reach import Reach, Reachable
@@ -58,8 +73,12 @@ log = logging.getLogger(__name__)
 
 INFEASIBLE = nlp_solve.ESCALATE
 """A relaxation whose least violation reaches this [m] prunes its node."""
-RELAX_LEAVES = 3
-"""A node with fewer reachable leaves has them solved without a relaxation."""
+RELAX_LEAVES = 9
+"""A node with fewer reachable leaves has them solved without a relaxation. A relaxation
+costs about one leaf solve and prunes its node only a fraction of the time: at the
+enumeration's largest pushes, 9 needs 10-35 % fewer NLP solves per search than 3 on the
+benchmark's stepping stones and stairs, and on ``two-patches`` (at most 2 x 2 x 2
+leaves) as few as the enumeration."""
 
 
 @dataclass(order=True)
@@ -72,6 +91,8 @@ class _Node:
     bound: float = field(compare=False)
     assigned: tuple[int, ...] = field(compare=False)
     guess: np.ndarray | None = field(compare=False, default=None)
+    relaxed: float | None = field(compare=False, default=None)
+    """The deviation cost of ``guess`` when it solves this node's relaxation too."""
 
 
 @dataclass
@@ -87,6 +108,8 @@ class _Search:
     queue: list[_Node] = field(default_factory=list)
     solves: int = 0
     relaxations: int = 0
+    reused: int = 0
+    impossible: int = 0
     leaves: int = 0
     pruned: int = 0
     timed_out: bool = False
@@ -96,16 +119,24 @@ class _Search:
     def __post_init__(self) -> None:
         self.options = self.reach.options
         self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
-        self.counts = self.reach.completions()
+        self.counts = self.reach.completions
+        self.where = geometry_key(self.problem, ())[:-1]  # + (choice,): a memory key
+        self.root: list[list[int]] | None = None
+        self.root = self.forward(())
 
     @property
     def incumbent(self) -> float:
         return math.inf if self.best is None else self.best.cost
 
     def push(
-        self, key: float, bound: float, assigned: tuple[int, ...], guess: np.ndarray | None = None
+        self,
+        key: float,
+        bound: float,
+        assigned: tuple[int, ...],
+        guess: np.ndarray | None = None,
+        relaxed: float | None = None,
     ) -> None:
-        node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess)
+        node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
         heapq.heappush(self.queue, node)
 
     def late(self) -> bool:
@@ -121,19 +152,37 @@ class _Search:
         row = self.reach.links[d - 1][self.index[d - 1][assigned[-1]]]
         return [k for k, ok in zip(self.options[d], row, strict=True) if ok]
 
+    def forward(self, assigned: tuple[int, ...]) -> list[list[int]]:
+        """Per footstep, the options that the reachable completions of ``assigned`` use."""
+        if not assigned and self.root is not None:
+            return self.root
+        out = [[k] for k in assigned]
+        if len(assigned) == len(self.options):
+            return out
+        cur = self.children(assigned)
+        out.append(cur)
+        for i in range(len(assigned), len(self.options) - 1):
+            rows = self.reach.links[i][[self.index[i][k] for k in cur]]
+            cur = [k for k, ok in zip(self.options[i + 1], np.any(rows, axis=0), strict=True) if ok]
+            out.append(cur)
+        return out
+
     def reachable(self, assigned: tuple[int, ...]) -> float:
         """The number of reachable full assignments that extend ``assigned``."""
         if not assigned:
             return float(np.sum(self.counts[0])) if self.counts else 1.0
         return float(self.counts[len(assigned) - 1][self.index[len(assigned) - 1][assigned[-1]]])
 
-    def separable(self, assigned: tuple[int, ...]) -> float:
-        """Lower bound of the separable cost over the completions not solved yet."""
+    def separable(self, assigned: tuple[int, ...], opts: list[list[int]]) -> float:
+        """Lower bound of the separable cost over the completions not solved yet.
+
+        ``opts``: :meth:`forward` of ``assigned``.
+        """
         fixed = sum(self.bounds[i][k] for i, k in enumerate(assigned))
         free = range(len(assigned), len(self.options))
-        rest = [sorted(self.bounds[i][k] for k in self.options[i]) for i in free]
+        rest = [sorted(self.bounds[i][k] for k in opts[i]) for i in free]
         best = fixed + sum(r[0] for r in rest)
-        first = assigned + tuple(min(self.options[i], key=self.bounds[i].__getitem__) for i in free)
+        first = assigned + tuple(min(opts[i], key=self.bounds[i].__getitem__) for i in free)
         if first not in self.solved or any(len(r) > 1 and r[1] <= r[0] for r in rest):
             return best  # (with a tie, another leaf has the same bound)
         # A leaf other than the best differs from it in one footstep at least.
@@ -147,13 +196,19 @@ class VFapaBranch(VFapa):
         super().__init__(*args, **kwargs)
         self.reach = Reach(self.geometry)
         self.relaxation = Relaxation(self.geometry)
+        self.memory = SearchMemory()  # shared by the copies of with_margin
 
     @property
     def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
         return (*super().nlp_solvers, ("relaxed", self.attempts[0]))
 
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
-        reach = self.reach.filter(problem, self.options(problem))
+        options = self.options(problem)
+        memory = self.memory.at(problem.l)
+        where = geometry_key(problem, tuple(tuple(o) for o in options))
+        reach = memory.reach.get(where)
+        if reach is None:  # the same for every search at this footstep with these options
+            reach = memory.reach[where] = self.reach.filter(problem, options)
         empty = [problem.l + i + 1 for i, o in enumerate(reach.options) if not o]
         if empty:
             msg = f"infeasible: footstep {empty[0]} reaches none of its patches"
@@ -162,7 +217,7 @@ class VFapaBranch(VFapa):
         warm = tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
         if all(k in o for k, o in zip(warm, reach.options, strict=True)):
             self._leaf(s, warm, None)
-        s.push(0.0, s.separable(()), ())
+        s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
             node = heapq.heappop(s.queue)
             if node.bound >= s.incumbent - 1e-12:
@@ -175,33 +230,66 @@ class VFapaBranch(VFapa):
         return self._result(s, t0)
 
     def _leaf(self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:
-        """Solve the F-FAPA problem of a full assignment; keep it if it beats the incumbent."""
+        """Solve the F-FAPA problem of a full assignment; keep it if it beats the incumbent.
+
+        A solution that costs at least the incumbent is left unchecked
+        (:data:`~fapa.adaptation.strategy.NOT_BETTER`).
+        """
         s.solved.add(combo)
         p = s.problem
-        sub = p if combo == p.patches else self.with_patches(p, combo)
-        if guess is not None:
-            sub = self.builder.project_guess(replace(sub, x0=np.clip(guess, sub.lbx, sub.ubx)))
-        res = self.solve(sub, s.deadline)
+        memory, where = self.memory.at(p.l), (*s.where, combo)
+        known = memory.violation(where)
+        if known is not None and known > IMPOSSIBLE:
+            s.impossible += 1
+            s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
+            return
+        start, high = memory.start(("leaf", combo)), False
+        if start is not None:
+            guess, high = start
+        if guess is not None and combo == p.patches:
+            sub = self.builder.project_guess(replace(p, x0=np.clip(guess, p.lbx, p.ubx)))
+        elif guess is not None:
+            sub = self.builder.with_patches(p, combo, guess)
+        elif combo != p.patches:
+            sub = self.with_patches(p, combo)
+        else:
+            sub = p
+        res = self.solve(sub, s.deadline, s.incumbent, escalated=high)
+        memory.keep(("leaf", combo), res.x, res.escalated)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves
         s.last = res.status
         if res.found and res.cost < s.incumbent - 1e-12:
             s.best = res
+        elif not res.found and res.x is not None and known is None and not s.late():
+            if self.checker.violated(sub, nlp_solve.subplan_of(sub, res.x)):
+                # Its least violation is off (12)–(14): can they hold without (21)?
+                rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
+                v = geometric_violation(self.nlps, sub, self.attempts[0], rho, res.x)
+                s.solves += 1
+                if np.isfinite(v):
+                    memory.mark(where, v)
 
     def _expand(self, s: _Search, node: _Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""
         d = len(node.assigned)
-        bound, x = node.bound, node.guess
+        opts = s.forward(node.assigned)
+        bound, x, relaxed = node.bound, node.guess, None
         relaxed_cost = bound
         if s.reachable(node.assigned) >= RELAX_LEAVES:
-            if s.late():
+            out: tuple[float, np.ndarray | None, float | None] | None
+            if node.relaxed is not None:  # its parent's relaxed solution is its own
+                s.reused += 1
+                out = (self._relaxed_bound(s, node.assigned, opts, node.relaxed), x, node.relaxed)
+            elif s.late():
                 return
-            out = self._relax(s, node)
+            else:
+                out = self._relax(s, node, opts)
             if out is None:
                 s.pruned += 1
                 return
-            relaxed_cost, x = out
+            relaxed_cost, x, relaxed = out
             bound = max(bound, relaxed_cost)
             if bound >= s.incumbent - 1e-12:
                 s.pruned += 1
@@ -211,11 +299,30 @@ class VFapaBranch(VFapa):
                 if bound >= s.incumbent - 1e-12:
                     s.pruned += 1
                     return
-        for k in s.children(node.assigned):
+        for k in opts[d]:
             child = (*node.assigned, k)
-            child_bound = max(bound, s.separable(child))
+            child_opts = s.forward(child)
+            child_bound = max(bound, s.separable(child, child_opts))
+            same = None
+            if relaxed is not None and x is not None and self._fits(s, x, child_opts):
+                same = relaxed  # x is feasible for the child's relaxation: its solution too
+                child_bound = max(child_bound, self._relaxed_bound(s, child, child_opts, same))
             est = relaxed_cost + (0.0 if x is None else self._move(s, x, d, k))
-            s.push(max(est, child_bound), child_bound, child, x)
+            s.push(max(est, child_bound), child_bound, child, x, same)
+
+    def _fits(self, s: _Search, x: np.ndarray, opts: list[list[int]]) -> bool:
+        """Whether x satisfies the patch rows and height bounds of the relaxation of ``opts``."""
+        p, n = s.problem, s.problem.n
+        for i, o in enumerate(opts):
+            if p.fixed[i]:
+                continue
+            a, b = self.relaxation.rows(o)
+            xy = np.array([x[X * n + i + 1], x[Y * n + i + 1]])
+            lo, hi = self.relaxation.heights(o)
+            z = x[Z * n + i + 1]
+            if np.any(a @ xy > b + nlp_solve.GEO_TOL) or not lo - 1e-9 <= z <= hi + 1e-9:
+                return False
+        return True
 
     def _dive(self, s: _Search, assigned: tuple[int, ...], x: np.ndarray) -> None:
         """Solve the reachable completion nearest to a relaxed solution (if not solved yet)."""
@@ -251,37 +358,80 @@ class VFapaBranch(VFapa):
             out += 2.0 * fp.w_b
         return float(out)
 
-    def _relax(self, s: _Search, node: _Node) -> tuple[float, np.ndarray | None] | None:
-        """The relaxation's cost bound and solution (None: infeasible, prune the node)."""
-        p = s.problem
-        rp = self.relaxation.problem(p, s.options, node.assigned, node.guess)
+    def _relax(
+        self, s: _Search, node: _Node, opts: list[list[int]]
+    ) -> tuple[float, np.ndarray | None, float | None] | None:
+        """The relaxation's cost bound, solution and its deviation cost (None: infeasible, prune).
+
+        ``opts``: the options of each footstep the node's completions use.
+        """
+        key = ("relaxed", node.assigned, *(tuple(o) for o in opts[len(node.assigned) :]))
+        memory, where = self.memory.at(s.problem.l), (*s.where, key)
+        known = memory.violation(where)
+        if known is not None and known > IMPOSSIBLE:
+            s.impossible += 1
+            return None
+        start = memory.start(key)
+        guess, high = (node.guess, False) if start is None else start
+        rp = self.relaxation.problem(s.problem, opts, node.assigned, guess)
         rho, limit = self.params.elastic_weight, self._bound(np.zeros(3))
-        run = nlp_solve.run_nlp(self.nlps, rp, self.attempts[0], rho, limit, form="relaxed")
+        rho *= nlp_solve.ESCALATE_FACTOR if high else 1.0
+        name = self.attempts[0]
+        run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, form="relaxed")
         s.solves += 1
         s.relaxations += 1
-        if not run.success:
-            return node.bound, None  # no information: keep the parent's bound
-        if nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE:
+        infeasible = (
+            run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE
+        )
+        if infeasible and not high:
+            # Infeasible, or ρ below a multiplier: the violation must hold with 100 ρ.
+            if s.late():
+                memory.keep(key, run.x)
+                return node.bound, None, None
+            rho *= nlp_solve.ESCALATE_FACTOR
+            high = True
+            run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, run.x, form="relaxed")
+            s.solves += 1
+            infeasible = (
+                run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE
+            )
+        memory.keep(key, run.x if run.success else None, high)
+        if infeasible:
             log.debug("relaxation %s: infeasible", node.assigned)
+            geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
+            if known is None and geometric and not s.late():  # can (12)/(14) hold?
+                v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
+                s.solves += 1
+                if np.isfinite(v):
+                    memory.mark(where, v)
             return None
+        if not run.success:
+            return node.bound, None, None  # no information: keep the parent's bound
         vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
-        cost = float(np.sum(self.params.weights * (vals - p.candidate) ** 2))
+        deviation = float(np.sum(self.params.weights * (vals - rp.candidate) ** 2))
+        bound = self._relaxed_bound(s, node.assigned, opts, deviation)
+        log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)
+        return bound, run.x, deviation
+
+    def _relaxed_bound(
+        self, s: _Search, assigned: tuple[int, ...], opts: list[list[int]], deviation: float
+    ) -> float:
+        """A relaxation's deviation cost plus 2 w_b per patch change its completions all make."""
+        p = s.problem
         changes = sum(
-            1 for i, k in enumerate(node.assigned) if k != p.candidate_patches[i] and not p.fixed[i]
+            1 for i, k in enumerate(assigned) if k != p.candidate_patches[i] and not p.fixed[i]
         )
         missing = sum(
-            1
-            for i in range(len(node.assigned), len(s.options))
-            if p.candidate_patches[i] not in s.options[i]
+            1 for i in range(len(assigned), len(opts)) if p.candidate_patches[i] not in opts[i]
         )
-        bound = cost + 2.0 * self.params.w_b * (changes + missing)
-        log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)
-        return bound, run.x
+        return deviation + 2.0 * self.params.w_b * (changes + missing)
 
     def _result(self, s: _Search, t0: float) -> AdaptResult:
         note = (
-            f"branch and bound: {s.solves} solves, {s.relaxations} relaxations, "
-            f"{s.leaves} assignments solved, {s.pruned} nodes pruned"
+            f"branch and bound: {s.solves} solves, {s.relaxations} relaxations "
+            f"({s.reused} reused), "
+            f"{s.leaves} assignments solved, {s.impossible} known impossible, "
+            f"{s.pruned} nodes pruned"
         )
         if s.timed_out:
             note += f", {BUDGET_SPENT}"

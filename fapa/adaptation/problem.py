@@ -151,6 +151,11 @@ class AdaptResult:
         solves: number of NLP / MINLP solves.
         margin: smallest feasibility margin of eq. (9) of the IS-MPC problem
             built from the overridden plan [m] (NaN if not found).
+        x: the full (6n,) decision vector of the last NLP solve, found or
+            not (None without one): where a later solve of the same
+            assignment can start.
+        escalated: that solve used the larger elastic weight of a retry
+            (:data:`fapa.adaptation.solve.ESCALATE_FACTOR` times ρ).
     """
 
     found: bool
@@ -163,6 +168,8 @@ class AdaptResult:
     adapted: bool
     solves: int
     margin: float = math.nan
+    x: np.ndarray | None = None
+    escalated: bool = False
 
     @classmethod
     def failure(cls, problem: FapaProblem, status: str, solves: int, t0: float) -> AdaptResult:

@@ -41,6 +41,8 @@ from fapa.world import World
 
 BUDGET_SPENT = "budget spent"
 """In a status: the deadline came before the next NLP solve."""
+NOT_BETTER = "no better than the incumbent"
+"""In a status: the NLP's solution costs at least the given cutoff (left unchecked)."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,8 @@ class _Try:
     steps: tuple[Footstep, ...] | None = None
     margins: np.ndarray | None = None
     final: bool = False  # the problem is infeasible: no other solver is tried
+    x: np.ndarray | None = None  # the last NLP solve's decision vector
+    escalated: bool = False  # ... made with the larger elastic weight
 
 
 class Fapa(abc.ABC):
@@ -195,12 +199,25 @@ class Fapa(abc.ABC):
 
     # ------------------------------------------------------------------ F-FAPA solve
 
-    def solve(self, problem: FapaProblem, deadline: float = math.inf) -> AdaptResult:
+    def solve(
+        self,
+        problem: FapaProblem,
+        deadline: float = math.inf,
+        cutoff: float = math.inf,
+        escalated: bool = False,
+    ) -> AdaptResult:
         """Solve the F-FAPA problem of the patches of ``problem``; never raises on solver failure.
 
         Each solver of :attr:`attempts` in turn until one gives a verified plan
         or shows the problem infeasible (``found=False`` with the reason). No
         NLP solve starts after ``deadline`` (``time.perf_counter()`` [s]).
+        A solution whose cost (:meth:`cost`) is at least ``cutoff`` ends the
+        solve unchecked, with ``found=False`` and :data:`NOT_BETTER` in the
+        status: checking it, or tightening (21) (which shrinks the feasible
+        set), could not give a plan below the cutoff. ``escalated``: start
+        with the elastic weight a barely infeasible solve is retried with
+        (where the last solve of this assignment ended, when it started from
+        the last solution: the retry's answer without the first solve).
         """
         t0 = time.perf_counter()
         impossible = self.geometry.unreachable(problem)
@@ -208,33 +225,45 @@ class Fapa(abc.ABC):
             return AdaptResult.failure(problem, f"infeasible: {impossible}", 0, t0)
         solves = 0
         statuses: list[str] = []
+        x, last = None, False
         for name in self.attempts:
-            attempt = self._attempt(problem, name, deadline)
+            attempt = self._attempt(problem, name, deadline, cutoff, escalated)
             solves += attempt.solves
             statuses.append(attempt.status)
+            if attempt.x is not None:
+                x, last = attempt.x, attempt.escalated
             if attempt.steps is not None:
-                return self.verified(
+                res = self.verified(
                     problem, attempt.steps, attempt.margins, "; ".join(statuses), solves, t0
                 )
+                return replace(res, x=x, escalated=last)
             if attempt.final:
                 break
-        return AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
+        failure = AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
+        return replace(failure, x=x, escalated=last)
 
     def _bound(self, tighten: np.ndarray) -> np.ndarray:
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
         return self.sums.total * self._half - self.params.margin - tighten
 
-    def _attempt(self, problem: FapaProblem, name: NlpSolver, deadline: float) -> _Try:
+    def _attempt(
+        self,
+        problem: FapaProblem,
+        name: NlpSolver,
+        deadline: float,
+        cutoff: float = math.inf,
+        escalated: bool = False,
+    ) -> _Try:
         """One NLP solver on ``problem``, with its retries; none starts after ``deadline``."""
         if time.perf_counter() >= deadline:
             return _Try(BUDGET_SPENT, 0, final=True)
-        rho = self.params.elastic_weight
+        rho = self.params.elastic_weight * (nlp_solve.ESCALATE_FACTOR if escalated else 1.0)
         run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)))
         solves = 1
         violation = nlp_solve.violation(run.slack, self.params.margin)
-        if run.success and 0.0 < violation < nlp_solve.ESCALATE:
+        if not escalated and run.success and 0.0 < violation < nlp_solve.ESCALATE:
             if time.perf_counter() >= deadline:
-                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True)
+                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True, x=run.x)
             # Barely infeasible: a multiplier may exceed ρ. Retry with a
             # much larger weight from there.
             rho *= nlp_solve.ESCALATE_FACTOR
@@ -242,13 +271,21 @@ class Fapa(abc.ABC):
             solves += 1
             violation = nlp_solve.violation(run.slack, self.params.margin)
         status = f"{name}: {run.status}"
+        high = rho > self.params.elastic_weight
         if not run.success:
-            return _Try(status, solves)  # the next solver, if any
+            return _Try(status, solves, x=run.x, escalated=high)  # the next solver, if any
         if violation > 0.0:
             which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
             status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
-            return _Try(status, solves, final=True)
-        return self._retighten(problem, name, rho, run, status, solves, deadline)
+            return _Try(status, solves, final=True, x=run.x, escalated=high)
+        if math.isfinite(cutoff):
+            cost = self.cost(problem, nlp_solve.subplan_of(problem, run.x))
+            if cost >= cutoff - 1e-12:
+                msg = f"{status}; cost {cost:.5f}: {NOT_BETTER}"
+                return _Try(msg, solves, final=True, x=run.x, escalated=high)
+        return replace(
+            self._retighten(problem, name, rho, run, status, solves, deadline), escalated=high
+        )
 
     def _retighten(
         self,
@@ -269,11 +306,12 @@ class Fapa(abc.ABC):
             if not why:
                 if k:
                     status += f"; (21) tightened by {np.max(tighten):.1e} m"
-                return _Try(status, solves, steps, margins)
+                return _Try(status, solves, steps, margins, x=x)
             if margins is None or k == nlp_solve.RETIGHTEN:
                 break  # not the feasibility margin (no tightening helps), or given up
             if time.perf_counter() >= deadline:
-                return _Try(f"{status}; rejected: {why}; {BUDGET_SPENT}", solves, final=True)
+                msg = f"{status}; rejected: {why}; {BUDGET_SPENT}"
+                return _Try(msg, solves, final=True, x=x)
             # The smooth form of (21) was optimistic by this much: tighten.
             tighten = tighten + np.maximum(-margins, 0.0) + nlp_solve.RETIGHTEN_EXTRA
             run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(tighten), x)
@@ -283,7 +321,7 @@ class Fapa(abc.ABC):
             if not run.success or violation > 0.0:
                 why = f"{run.status} after tightening (violation {violation:.2e} m)"
                 break
-        return _Try(f"{status}; rejected: {why}", solves)
+        return _Try(f"{status}; rejected: {why}", solves, x=x)
 
     def verified(
         self,

@@ -45,3 +45,67 @@ def test_a_larger_margin_gives_a_plan_deeper_inside_the_region(scenes, params, s
             assert b.margin >= 2e-3 / 2 - 1e-9
             assert b.cost >= a.cost - 1e-9  # asking more cannot cost less
     assert deeper >= 3
+
+
+def test_a_solution_costing_the_cutoff_or_more_is_not_checked(scenes, params, solvers, monkeypatch):
+    import numpy as np
+
+    from fapa.adaptation.check import Checker
+    from fapa.adaptation.strategy import NOT_BETTER
+
+    rng = np.random.default_rng(11)
+    fapa = solvers["two-patches"]["f-fapa"]
+    checks = []
+    check = Checker.check
+
+    def counted(checker, *args, **kwargs):
+        checks.append(1)
+        return check(checker, *args, **kwargs)
+
+    monkeypatch.setattr(Checker, "check", counted)
+    compared = 0
+    for _ in range(20):
+        case = kicked(rng, "two-patches", scenes, params, vmax=0.25, t_lo=2.0, t_hi=6.0)
+        problem = fapa.build(case.state, case.plan, case.candidate, case.t)
+        full = fapa.solve(problem)
+        if not full.found or full.cost < 1e-6:
+            continue
+        checks.clear()
+        above = fapa.solve(problem, cutoff=full.cost + 1.0)
+        assert above.found and above.cost == full.cost and checks
+        checks.clear()
+        cut = fapa.solve(problem, cutoff=0.999 * full.cost)
+        assert not cut.found and NOT_BETTER in cut.status and not checks
+        assert cut.x is not None and math.isnan(cut.cost)
+        compared += 1
+    assert compared >= 5
+
+
+def test_a_solve_started_where_an_escalated_one_ended_gives_its_answer(template, params):
+    import numpy as np
+    import pytest
+    from helpers import nominal_states
+
+    from .stones import stones
+
+    world, plan = stones(template)
+    traj = nominal_states(plan, params)
+    fapa = make_fapa(template, world, params, "f-fapa")
+    rng = np.random.default_rng(1)
+    escalated = 0
+    for _ in range(150):
+        t, st = traj[int(rng.integers(300, 800))]
+        ang, kick = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.0, 0.2)
+        dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
+        problem = fapa.build(LipState(st.com, st.com_velocity + dv, st.zmp), plan, plan, t)
+        a = fapa.solve(problem)
+        if not a.escalated:
+            continue
+        escalated += 1
+        again = fapa.builder.with_patches(problem, problem.patches, a.x)
+        b = fapa.solve(again, escalated=True)
+        assert b.escalated and b.found == a.found, (a.status, b.status)
+        if a.found:
+            assert b.cost == pytest.approx(a.cost, rel=1e-4, abs=1e-8)
+            assert b.solves < a.solves  # the first, small-weight solve is spared
+    assert escalated >= 5
