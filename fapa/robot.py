@@ -135,11 +135,13 @@ _TOP_FIELDS = frozenset(
         "stabilizer",
         "sensing",
         "model",
+        "planner",
     }
 )
 """The tables and fields of a ``robot.toml``; ``controller``, ``estimator``, ``stabilizer``,
 ``sensing`` and ``model`` are checked by the full-body modules that read them
-(:func:`fapa.run.check_config` calls them)."""
+(:func:`fapa.run.check_config` calls them), ``planner`` by the footstep planner's
+table (:mod:`fapa.planner.table`) when a scene is planned."""
 _RANGES: dict[str, tuple[float, float, bool]] = {
     # field(s): (lo, hi, lo open), SI units
     "mass": (0.0, 1000.0, True),

@@ -288,3 +288,30 @@ def test_clipping_through_a_vertex_leaves_no_zero_length_edge() -> None:
         assert np.all(np.isfinite(halfplanes(poly)[0]))
         q, d = nearest_points(poly, np.array([[5.0, 5.0]]))
         assert np.all(np.isfinite(q)) and np.all(np.isfinite(d))
+
+
+def _planned_yaws(robot: RobotParams) -> np.ndarray:
+    scene = load_scene("world:stairs-up:0")
+    _, plan = scene.build(robot)
+    return np.array([f.theta for f in plan.steps])
+
+
+def _turns(robot: RobotParams) -> int:
+    """Yaw changes of more than 0.05 rad between consecutive footsteps."""
+    return int(np.sum(np.abs(np.diff(_planned_yaws(robot))) > 0.05))
+
+
+def test_a_robots_planner_table_sets_its_defaults():
+    talos = load_robot("talos")
+    assert talos.extra["planner"]["w_yaw"] == 3.0
+    # at the template's yaw weight the planner turns a foot and back on alternate steps
+    light = replace(talos, extra={**talos.extra, "planner": {"w_yaw": 1.0}})
+    assert _turns(light) >= 6
+    assert _turns(talos) <= 2
+
+
+def test_a_robots_planner_table_is_checked():
+    talos = load_robot("talos")
+    bad = replace(talos, extra={**talos.extra, "planner": {"w_yow": 3.0}})
+    with pytest.raises(SceneError, match=r"robot.toml \[planner\]: unknown field.*w_yaw"):
+        load_scene("world:stairs-up:0").build(bad)

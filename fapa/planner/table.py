@@ -8,6 +8,10 @@
     goal = [3.0, 0.0]                # [x, y] or [x, y, θ]
     via = [[1.5, 0.5]]               # optional points passed on the way
     step_length = 0.25               # any field of fapa.planner.PlannerParams
+
+A robot's ``robot.toml`` may hold a ``[planner]`` table of the same
+parameters: that robot's defaults, which the scene's fields override (a
+full-body robot weighs yaw changes more than the template does).
 """
 
 from __future__ import annotations
@@ -73,10 +77,31 @@ def _parse(
     if not isinstance(raw_via, list):
         raise SceneError(f"{where}.via: expected a list of [x, y] or [x, y, theta] points")
     via = [_pose(v, f"{where}.via[{i}]") for i, v in enumerate(raw_via)]
-    params = PlannerParams()
+    params = _params(PlannerParams(), _robot_planner(robot), f"robots/{robot.name}/robot.toml")
+    params = _params(params, table, where)
+    return FootstepPlanner(world, robot, params), start, goal, via
+
+
+def _robot_planner(robot: RobotParams) -> dict[str, Any]:
+    """The robot's ``[planner]`` table (only planner parameters)."""
+    where = f"robots/{robot.name}/robot.toml [planner]"
+    table = robot.extra.get("planner", {})
+    if not isinstance(table, dict):
+        raise SceneError(f"{where}: expected a table of planner parameters")
+    unknown = set(table) - set(_PARAM_FIELDS)
+    if unknown:
+        raise SceneError(
+            f"{where}: unknown field(s) {sorted(unknown)}; "
+            f"valid: {', '.join(sorted(_PARAM_FIELDS))}"
+        )
+    return table
+
+
+def _params(params: PlannerParams, table: dict[str, Any], where: str) -> PlannerParams:
+    """``params`` with the planner parameters of ``table`` set (checked)."""
     for name in set(table) & set(_PARAM_FIELDS):
         params = replace(params, **{name: _value(name, table[name], f"{where}.{name}")})
-    return FootstepPlanner(world, robot, params), start, goal, via
+    return params
 
 
 def _pose(value: Any, where: str) -> Pose:
