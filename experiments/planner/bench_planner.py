@@ -106,7 +106,7 @@ def _runs(kind: str, seeds: list[int], plant: str, folder: Path) -> tuple[int, i
         if s["outcome"] == "completed":
             done += 1
         else:
-            notes.append(f"seed {seed}: {s['outcome']} {s.get('reason', '')}")
+            notes.append(f"seed {seed}: {s['outcome']}: {s.get('reason', '')}")
     return done, len(seeds), notes
 
 
