@@ -28,13 +28,16 @@ from __future__ import annotations
 import logging
 import math
 import time
+from ctypes import c_int
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
+import daqp
 import mink
 import mujoco
 import numpy as np
 import pinocchio as pin
+import qpsolvers
 
 from fapa import robot_model
 from fapa.errors import InputError, SolverError
@@ -333,6 +336,40 @@ def chain_joints(model: mujoco.MjModel, base: int, body_name: str) -> set[int]:
     return joints
 
 
+class _JointLimits:
+    """mink's joint position and velocity limits as one ``G Δq ≤ h``, G built once.
+
+    The rows are those of :class:`mink.ConfigurationLimit` (``gain``) followed
+    by those of :class:`mink.VelocityLimit` (``vmax`` by joint name), in
+    mink's order and arithmetic; only the position rows' right-hand side
+    depends on the configuration.
+    """
+
+    def __init__(self, model: mujoco.MjModel, gain: float, vmax: dict[str, float]) -> None:
+        position = mink.ConfigurationLimit(model, gain=gain)
+        velocity = mink.VelocityLimit(model, vmax)
+        if len(position._ball_qposadr) or position.projection_matrix is None:
+            raise InputError("the whole-body IK handles hinge and slide joint limits only")
+        self.model, self.gain = model, gain
+        self.lower, self.upper, self.indices = position.lower, position.upper, position.indices
+        self.limit = velocity.limit
+        blocks = [position.projection_matrix, -position.projection_matrix]
+        if velocity.projection_matrix is not None:
+            blocks += [velocity.projection_matrix, -velocity.projection_matrix]
+        self.G = np.vstack(blocks)
+        self._dmax = np.empty(model.nv)
+        self._dmin = np.empty(model.nv)
+
+    def rhs(self, q: np.ndarray, dt: float) -> np.ndarray:
+        """h at configuration ``q`` for a step of ``dt`` [s]."""
+        mujoco.mj_differentiatePos(self.model, self._dmax, 1.0, q, self.upper)
+        mujoco.mj_differentiatePos(self.model, self._dmin, 1.0, self.lower, q)
+        p_max = self.gain * self._dmax[self.indices]
+        p_min = self.gain * self._dmin[self.indices]
+        v = dt * self.limit
+        return np.hstack([p_max, p_min, v, v])
+
+
 # --------------------------------------------------------------------------- controller
 
 
@@ -398,10 +435,8 @@ class WholeBodyController:
             for name, v in self.pinocchio.velocity_limits().items()
             if np.isfinite(v) and v < 1e3
         }
-        self.limits: list[mink.Limit] = [
-            mink.ConfigurationLimit(model, gain=0.5),
-            mink.VelocityLimit(model, vmax),
-        ]
+        self.limits = _JointLimits(model, 0.5, vmax)
+        """mink's joint position (gain 0.5) and velocity limits."""
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
@@ -534,12 +569,7 @@ class WholeBodyController:
             self._torso_task,
             self._posture_task,
         ]
-        try:
-            velocity = mink.solve_ik(
-                conf, tasks, dt, self.solver, damping=g.damping, limits=self.limits
-            )
-        except mink.NoSolutionFound as exc:
-            raise SolverError(f"whole-body IK: {self.solver} found no solution ({exc})") from exc
+        velocity = self._solve_qp(tasks, dt, g.damping)
         return WholeBodySolution(
             velocity=velocity,
             found=True,
@@ -548,6 +578,30 @@ class WholeBodyController:
             left_error=el,
             right_error=er,
         )
+
+    def _solve_qp(self, tasks: list[mink.Task], dt: float, damping: float) -> np.ndarray:
+        """q̇* of the IK QP: what :func:`mink.solve_ik` returns, the limits' G kept.
+
+        mink's objective, and the QP handed to DAQP as qpsolvers hands it
+        (``G Δq ≤ h``, no bounds); other solvers go through mink itself.
+        """
+        conf = self.configuration
+        conf.check_limits(safety_break=False)
+        problem = mink.build_ik(conf, tasks, dt, damping, limits=[])
+        h = self.limits.rhs(conf.q, dt)
+        if self.solver != "daqp":
+            problem.G, problem.h = self.limits.G, h
+            result = qpsolvers.solve_problem(problem, solver=self.solver)
+            found, x = result.found, result.x
+        else:
+            blower = np.full(h.size, -1e30)
+            sense = np.zeros(h.size, dtype=c_int)
+            x, _, exitflag, _ = daqp.solve(problem.P, problem.q, self.limits.G, h, blower, sense)
+            found = exitflag > 0
+        if not found or x is None:
+            raise SolverError(f"whole-body IK: {self.solver} found no solution")
+        velocity: np.ndarray = x / dt
+        return velocity
 
     def initial_configuration(
         self,
