@@ -553,10 +553,19 @@ class FullBodyPlant:
         h = model.opt.timestep
         cfrc = self._cfrc_sum
         cfrc[:] = 0.0
-        t_end = float(data.time) + n_sub * h  # data.time restarts when MuJoCo resets the state
+        t0 = float(data.time)
+        t_end = t0 + n_sub * h  # data.time restarts when MuJoCo resets the state
+        # a push acts on a sub-step whose midpoint lies in its window (_push_force)
+        pushing = any(
+            s.push.start < t_end and t0 < s.push.start + s.push.duration for s in self._pushes
+        )
+        ctrl, start, velocity, offset = data.ctrl, targets.start, targets.velocity, targets.offset
         for i in range(n_sub):
-            data.ctrl[:] = targets.start + ((i + 1) * h) * targets.velocity + targets.offset
-            if self._pushes:
+            # ctrl = start + ((i + 1) h) velocity + offset, without temporaries
+            np.multiply(velocity, (i + 1) * h, out=ctrl)
+            np.add(start, ctrl, out=ctrl)
+            np.add(ctrl, offset, out=ctrl)
+            if pushing:
                 data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
             mujoco.mj_step(model, data)
             self.sensors.sample(data)
