@@ -264,9 +264,8 @@ class _Layout:
 def _rotate(quat: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     """quat ⊗ exp(rotvec) (w, x, y, z): a small rotation in the frame of ``quat``."""
     d = np.empty(4)
-    mujoco.mju_axisAngle2Quat(
-        d, rotvec / max(float(np.linalg.norm(rotvec)), 1e-300), float(np.linalg.norm(rotvec))
-    )
+    angle = float(np.linalg.norm(rotvec))
+    mujoco.mju_axisAngle2Quat(d, rotvec / max(angle, 1e-300), angle)
     out = np.empty(4)
     mujoco.mju_mulQuat(out, quat, d)
     return out
@@ -366,7 +365,8 @@ class SensorSuite:
             + rng.normal(0, 1, nu) * p.encoder_velocity.noise
         )
         gyro = self._at(lag["gyro"])[lay.gyro] + b["gyro"] + rng.normal(0, 1, 3) * p.gyro.noise
-        acc = self._mean(lag["accelerometer"])[lay.acc] + b["acc"]
+        acc_mean = self._mean(lag["accelerometer"])
+        acc = acc_mean[lay.acc] + b["acc"]
         acc = acc + rng.normal(0, 1, 3) * p.accelerometer.noise / math.sqrt(self._per_tick)
         self._yaw_walk += rng.normal() * p.yaw_drift * math.sqrt(self._per_tick * self._h)
         tilt = b["orientation"] + rng.normal(0, 1, 3) * p.orientation.noise
@@ -374,7 +374,9 @@ class SensorSuite:
         quat = _rotate(self._at(lag["orientation"])[lay.quat], tilt)
         wrenches = np.zeros((2, 6))
         scale = 1.0 / math.sqrt(self._per_tick)
-        mean = self._mean(lag["force"])
+        # one mean when both sensors lag alike (column by column it is the same mean)
+        same = lag["force"] == lag["accelerometer"]
+        mean = acc_mean if same else self._mean(lag["force"])
         noise = rng.normal(0, 1, (2, 6)) * scale
         for i in range(2):
             wrenches[i, :3] = mean[lay.force[i]] + b["force"][i] + noise[i, :3] * p.force.noise
