@@ -30,6 +30,7 @@ import math
 import time
 from ctypes import c_int
 from dataclasses import dataclass, field, fields, replace
+from functools import lru_cache
 from typing import Literal
 
 import daqp
@@ -128,8 +129,11 @@ class PinocchioCentroidal:
 
 
 def _vec3(value: object, what: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    if type(value) is np.ndarray and value.shape == (3,) and value.dtype == np.float64:
+        arr = value  # the common case, checked without NumPy calls
+    else:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not all(map(math.isfinite, arr.tolist())):
         raise InputError(f"{what} must be 3 finite numbers, got {value!r}")
     return arr
 
@@ -298,6 +302,14 @@ class _LinearTask(mink.Task):
 
     def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
         return self._jac
+
+
+@lru_cache(maxsize=32)
+def _weights(n: int, weight: float) -> np.ndarray:
+    """A task's cost vector: ``n`` times ``weight`` (read-only, shared)."""
+    out = np.full(n, weight)
+    out.setflags(write=False)
+    return out
 
 
 def yaw_rotation(yaw: float) -> np.ndarray:
@@ -473,8 +485,8 @@ class WholeBodyController:
         to_reference: bool,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         data = self.configuration.data
-        mujoco.mj_jacSite(self.model, data, self._jacp, self._jacr, site)
-        jac = np.vstack([self._jacp, self._jacr])
+        jac = np.empty((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], site)
         pos = data.site_xpos[site]
         rot = data.site_xmat[site].reshape(3, 3)
         if stance:
@@ -486,13 +498,13 @@ class WholeBodyController:
                 target_pos = np.array([pos[0], pos[1], ref.position[2]])
                 target_yaw = yaw_of(rot)
             err = np.concatenate([target_pos - pos, rotation_error(yaw_rotation(target_yaw), rot)])
-            return jac, dt * g.stance * err, np.full(6, g.stance_weight), err
+            return jac, dt * g.stance * err, _weights(6, g.stance_weight), err
         err = np.concatenate([ref.position - pos, rotation_error(yaw_rotation(ref.yaw), rot)])
         vel = np.concatenate([ref.velocity, [0.0, 0.0, ref.yaw_rate]])
         disp = dt * (
             vel + np.concatenate([g.swing_position * err[:3], g.swing_orientation * err[3:]])
         )
-        return jac, disp, np.full(6, g.swing_weight), err
+        return jac, disp, _weights(6, g.swing_weight), err
 
     def _orientation_rows(
         self, body: int, yaw: float, dt: float, g: WholeBodyGains
@@ -543,7 +555,9 @@ class WholeBodyController:
         mujoco.mj_jacSubtreeCom(self.model, data, self._jacp, 1)
         com_error = ref.com - data.subtree_com[1]
         self._com_task.set(
-            self._jacp.copy(), dt * (ref.com_velocity + g.com * com_error), np.full(3, g.com_weight)
+            self._jacp.copy(),
+            dt * (ref.com_velocity + g.com * com_error),
+            _weights(3, g.com_weight),
         )
         left_stance = ref.support in ("double", "left")
         right_stance = ref.support in ("double", "right")
@@ -557,9 +571,9 @@ class WholeBodyController:
         self._right_task.set(jr, dr, wr)
         yaw = mean_yaw(ref.left.yaw, ref.right.yaw)
         jb, db = self._orientation_rows(self._base_body, yaw, dt, g)
-        self._base_task.set(jb, db, np.full(3, g.base_weight))
+        self._base_task.set(jb, db, _weights(3, g.base_weight))
         jt, dtor = self._orientation_rows(self._torso_body, yaw, dt, g)
-        self._torso_task.set(jt, dtor, np.full(3, g.torso_weight))
+        self._torso_task.set(jt, dtor, _weights(3, g.torso_weight))
         self._posture_task.gain = min(1.0, g.posture * dt)
         tasks = [
             self._com_task,
