@@ -66,6 +66,7 @@ class StructuredSolver:
     _hinv: np.ndarray = field(init=False, repr=False)
     _ha: np.ndarray = field(init=False, repr=False)
     _aha: float = field(init=False, repr=False)
+    _eye: tuple[np.ndarray, np.ndarray] | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         hinv = np.linalg.inv(self.H)
@@ -79,6 +80,13 @@ class StructuredSolver:
         ):
             raise InputError("StructuredSolver needs a tridiagonal Hessian")
         self._c = float(np.max(self._diag))
+
+    def _eyes(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """The (m, m) identity and aᵀH⁻¹a times it (kept for the last m)."""
+        if self._eye is None or len(self._eye[0]) != m:
+            eye = np.eye(m)
+            self._eye = (eye, self._aha * eye)
+        return self._eye
 
     def _hmul(self, x: np.ndarray) -> np.ndarray:
         """H @ x for (C, m) x, using the tridiagonal structure."""
@@ -123,7 +131,7 @@ class StructuredSolver:
             new = np.zeros((n, m), dtype=np.int8)
             new[lam + self._c * (x - upper) > 0.0] = 1
             new[lam + self._c * (x - lower) < 0.0] = -1
-            if np.array_equal(new, state):
+            if (new == state).all():
                 ok = bool(
                     (x >= lower - self.tol).all()
                     and (x <= upper + self.tol).all()
@@ -153,12 +161,12 @@ class StructuredSolver:
         n, m = g.shape
         hinv, ha = self._hinv, self._ha
         k = ii.size
-        eye_m = np.eye(m)
+        eye_m, aha_eye = self._eyes(m)
         fixed = np.where(state[ii, jj] < 0, lower[ii, jj], upper[ii, jj])
         same = jj[:, None] == jj[None, :]
         onehot = eye_m[jj]  # (k, m)
         kmat = np.empty((m + k, m + k))
-        kmat[:m, :m] = self._aha * eye_m
+        kmat[:m, :m] = aha_eye
         kmat[m:, :m] = ha[ii, None] * onehot
         kmat[:m, m:] = kmat[m:, :m].T
         kmat[m:, m:] = hinv[ii[:, None], ii] * same
