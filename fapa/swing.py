@@ -52,11 +52,15 @@ class SwingState:
 
 
 def _quintic_step(
-    p: np.ndarray, v: np.ndarray, a: np.ndarray, target: np.ndarray, remaining: float, dt: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Advance by dt along the quintic from (p, v, a) to (target, 0, 0) in ``remaining`` s."""
+    p: float, v: float, a: float, target: float, remaining: float, dt: float
+) -> tuple[float, float, float]:
+    """Advance by dt along the quintic from (p, v, a) to (target, 0, 0) in ``remaining`` s.
+
+    One coordinate, in floats: the swing's three quintics (x, y, yaw) cost a
+    few dozen float operations each instead of as many NumPy calls.
+    """
     if remaining <= dt + 1e-12:
-        return target.copy(), np.zeros_like(p), np.zeros_like(p)
+        return target, 0.0, 0.0
     T = remaining
     # x(τ) = c0 + c1 τ + c2 τ² + c3 τ³ + c4 τ⁴ + c5 τ⁵ with x(T) = target, ẋ(T) = ẍ(T) = 0
     # (closed form of the 3×3 end-condition system).
@@ -131,29 +135,24 @@ def swing_step(
         )
     if float(target[2]) < lift_off_z - 1e-6:
         remaining -= LIFT_FRACTION * duration  # arrive above the target, then descend
-    pxy, vxy, axy = _quintic_step(
-        current.position[:2],
-        current.velocity[:2],
-        current.acceleration[:2],
-        np.asarray(target[:2], dtype=float),
-        remaining,
-        dt,
-    )
+    p, v, a = current.position.tolist(), current.velocity.tolist(), current.acceleration.tolist()
+    x, vx, ax = _quintic_step(p[0], v[0], a[0], float(target[0]), remaining, dt)
+    y, vy, ay = _quintic_step(p[1], v[1], a[1], float(target[1]), remaining, dt)
     yaw, wz, az = _quintic_step(
-        np.array([current.yaw]),
-        np.array([current.yaw_rate]),
-        np.array([current.yaw_acceleration]),
-        np.array([target_yaw]),
+        current.yaw,
+        current.yaw_rate,
+        current.yaw_acceleration,
+        float(target_yaw),
         remaining,
         dt,
     )
     return SwingState(
-        position=np.array([pxy[0], pxy[1], z]),
-        velocity=np.array([vxy[0], vxy[1], vz]),
-        acceleration=np.array([axy[0], axy[1], accz]),
-        yaw=float(yaw[0]),
-        yaw_rate=float(wz[0]),
-        yaw_acceleration=float(az[0]),
+        position=np.array([x, y, z]),
+        velocity=np.array([vx, vy, vz]),
+        acceleration=np.array([ax, ay, accz]),
+        yaw=yaw,
+        yaw_rate=wz,
+        yaw_acceleration=az,
     )
 
 
