@@ -12,6 +12,7 @@ is read here only to judge (falls) and to score the estimate.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -39,6 +40,11 @@ LANDED = (0.05, 0.15)
 """Largest distance [m] and yaw error [rad] of a sole from its last footstep in a completed run."""
 _SWING_OF: dict[str, str] = {"left": "right", "right": "left"}
 _SUPPORTS: dict[str, Support] = {"double": "double", "left": "left", "right": "right"}
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm of a vector, as np.linalg.norm computes it (√(v·v)) without its wrapping."""
+    return math.sqrt(float(v @ v))
 
 
 def _stats(values: list[float]) -> dict[str, float]:
@@ -167,10 +173,10 @@ class FullBodyRunPlant:
             zmp=command.com_reference.zmp,
         )
         sol = self.plant.step(ref, dt)
-        self._errors = {"com": float(np.linalg.norm(sol.com_error))}
+        self._errors = {"com": _norm(sol.com_error)}
         if swing is not None:
             err = sol.left_error if swing == "left" else sol.right_error
-            self._errors["swing_foot"] = float(np.linalg.norm(err[:3]))
+            self._errors["swing_foot"] = _norm(err[:3])
         self._score()
 
     def _score(self) -> None:
@@ -179,9 +185,10 @@ class FullBodyRunPlant:
         ce, ve = self.plant.measured_com()
         eta = self.robot.eta
         s = self._scores
-        s["com"].append(float(np.linalg.norm(ce - c)))
-        s["com_velocity"].append(float(np.linalg.norm(ve - v)))
-        s["capture"].append(float(np.linalg.norm((ce - c)[:2] + (ve - v)[:2] / eta)))
+        dc, dv = ce - c, ve - v
+        s["com"].append(_norm(dc))
+        s["com_velocity"].append(_norm(dv))
+        s["capture"].append(_norm(dc[:2] + dv[:2] / eta))
 
     def estimation(self) -> dict[str, Any]:
         """Estimate minus truth over the run: CoM [m], CoM velocity [m/s], capture point [m]."""
