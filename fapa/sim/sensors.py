@@ -354,22 +354,23 @@ class SensorSuite:
             raise RobotError("no sensor sample yet: call sample() after a physics step")
         lay, p, lag, b, rng = self._layout, self.params, self._lag, self._bias, self._rng
         nu = len(lay.q)
-        q = (
-            self._at(lag["encoder_position"])[lay.q]
-            + b["q"]
-            + rng.normal(0, 1, nu) * p.encoder_position.noise
-        )
+        # the tick's standard normal draws in one call, in the order they are used
+        # (encoders, gyro, accelerometer, yaw drift, orientation, wrenches): the
+        # generator gives the same numbers as one call per sensor
+        z = rng.normal(0, 1, 2 * nu + 22)
+        q = self._at(lag["encoder_position"])[lay.q] + b["q"] + z[:nu] * p.encoder_position.noise
         dq = (
             self._at(lag["encoder_velocity"])[lay.dq]
             + b["dq"]
-            + rng.normal(0, 1, nu) * p.encoder_velocity.noise
+            + z[nu : 2 * nu] * p.encoder_velocity.noise
         )
-        gyro = self._at(lag["gyro"])[lay.gyro] + b["gyro"] + rng.normal(0, 1, 3) * p.gyro.noise
+        k = 2 * nu
+        gyro = self._at(lag["gyro"])[lay.gyro] + b["gyro"] + z[k : k + 3] * p.gyro.noise
         acc_mean = self._mean(lag["accelerometer"])
         acc = acc_mean[lay.acc] + b["acc"]
-        acc = acc + rng.normal(0, 1, 3) * p.accelerometer.noise / math.sqrt(self._per_tick)
-        self._yaw_walk += rng.normal() * p.yaw_drift * math.sqrt(self._per_tick * self._h)
-        tilt = b["orientation"] + rng.normal(0, 1, 3) * p.orientation.noise
+        acc = acc + z[k + 3 : k + 6] * p.accelerometer.noise / math.sqrt(self._per_tick)
+        self._yaw_walk += float(z[k + 6]) * p.yaw_drift * math.sqrt(self._per_tick * self._h)
+        tilt = b["orientation"] + z[k + 7 : k + 10] * p.orientation.noise
         tilt[2] += self._yaw_walk
         quat = _rotate(self._at(lag["orientation"])[lay.quat], tilt)
         wrenches = np.zeros((2, 6))
@@ -377,7 +378,7 @@ class SensorSuite:
         # one mean when both sensors lag alike (column by column it is the same mean)
         same = lag["force"] == lag["accelerometer"]
         mean = acc_mean if same else self._mean(lag["force"])
-        noise = rng.normal(0, 1, (2, 6)) * scale
+        noise = z[k + 10 :].reshape(2, 6) * scale
         for i in range(2):
             wrenches[i, :3] = mean[lay.force[i]] + b["force"][i] + noise[i, :3] * p.force.noise
             wrenches[i, 3:] = mean[lay.torque[i]] + b["torque"][i] + noise[i, 3:] * p.torque.noise
