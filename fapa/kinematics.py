@@ -304,6 +304,19 @@ class _LinearTask(mink.Task):
         return self._jac
 
 
+class _PostureTask(mink.PostureTask):
+    """mink's posture task, its constant Jacobian (identity, free joint zeroed) built once."""
+
+    _jac: np.ndarray | None = None
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        if self._jac is None:
+            jac = super().compute_jacobian(configuration)
+            jac.setflags(write=False)
+            self._jac = jac
+        return self._jac
+
+
 @lru_cache(maxsize=32)
 def _weights(n: int, weight: float) -> np.ndarray:
     """A task's cost vector: ``n`` times ``weight`` (read-only, shared)."""
@@ -436,7 +449,7 @@ class WholeBodyController:
         self._posture_cost = upper
         self._com_cost = np.full(3, g.com_weight)
         self._com_task = _LinearTask(self._com_cost)
-        self._posture_task = mink.PostureTask(model, cost=upper, gain=0.05)
+        self._posture_task = _PostureTask(model, cost=upper, gain=0.05)
         self._posture_task.set_target(self.posture)
         self._left_task = _LinearTask(np.ones(6))
         self._right_task = _LinearTask(np.ones(6))
