@@ -245,7 +245,7 @@ def stability_row(params: MpcParams) -> StabilityRow:
 def frame_state(state: LipState, origin: np.ndarray, yaw: float, rest_height: float) -> np.ndarray:
     """The (3, 3) LIP state in a support-foot frame, z shifted by the rest height."""
     r = rotation(yaw)
-    m = state.as_matrix().copy()
+    m = state.as_matrix()  # a new array
     m[:2, 0] = r.T @ (state.com[:2] - origin[:2])
     m[:2, 1] = r.T @ state.com_velocity[:2]
     m[:2, 2] = r.T @ (state.zmp[:2] - origin[:2])
@@ -263,15 +263,29 @@ def feasibility_from(
     only if ``value`` lies in [``lower``, ``upper``] on every axis.
     """
     c_len = params.C
-    half = 0.5 * np.asarray(params.box)
+    half = _half_box(tuple(params.box))
     xz = x0[:, 2]
     cu = x0[:, 0] + x0[:, 1] / params.eta  # capture point (z already shifted)
     tail_vel = np.diff(centres[c_len - 1 :, :], axis=0) / params.dt  # i = C .. P-1
     tail = row.s[c_len:] @ tail_vel
     value = cu - xz - tail
     wsum = row.w @ (centres[:c_len, :] - xz[None, :])
-    wtot = float(row.w.sum())
+    wtot = _weight_sum(row)
     return Feasibility(lower=wsum - wtot * half, upper=wsum + wtot * half, value=value)
+
+
+@lru_cache(maxsize=8)
+def _half_box(box: tuple[float, ...]) -> np.ndarray:
+    """Half the moving box (3,) [m] (read-only, cached)."""
+    out = 0.5 * np.asarray(box)
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=8)
+def _weight_sum(row: StabilityRow) -> float:
+    """Σ w of a stability row (cached per row)."""
+    return float(row.w.sum())
 
 
 @lru_cache(maxsize=8)
@@ -302,12 +316,12 @@ def build_problem(
     centres[:, 2] = world_c[:, 2] - origin[2]
     feas = feasibility_from(x0, centres, params, row)
     c_len = params.C
-    half = 0.5 * np.asarray(params.box)
+    half = _half_box(tuple(params.box))
     ctrl = centres[:c_len, :]
     # Cost scaled by δ²/2: ½ Xᵀ (DᵀD + βδ² I) X + gᵀ X.
     gradient = -params.beta * params.dt**2 * ctrl
     gradient[0, :] -= x0[:, 2]
-    rhs = feas.value + float(row.w.sum()) * x0[:, 2]
+    rhs = feas.value + _weight_sum(row) * x0[:, 2]
     return MpcProblem(
         t=t,
         origin=origin,
