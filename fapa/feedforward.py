@@ -62,7 +62,7 @@ class InverseDynamics:
         left, right = ref.left.position[:2], ref.right.position[:2]
         axis = left - right
         n2 = float(axis @ axis)
-        alpha = 0.5 if n2 < 1e-12 else float(np.clip((point[:2] - right) @ axis / n2, 0.0, 1.0))
+        alpha = 0.5 if n2 < 1e-12 else min(max(float((point[:2] - right) @ axis / n2), 0.0), 1.0)
         return alpha, 1.0 - alpha
 
     def torques(

@@ -210,7 +210,8 @@ class Plan:
         if j1 > j0:
             js = np.arange(j0, j1)
             width = np.maximum(tds[js], 1e-12)
-            sig = np.clip((times[:, None] - starts[js][None, :]) / width[None, :], 0.0, 1.0)
+            ramp = (times[:, None] - starts[js][None, :]) / width[None, :]
+            sig = np.minimum(np.maximum(ramp, 0.0), 1.0)  # np.clip's values, without its wrapping
             out += sig @ (anchors[js] - anchors[js - 1])
         return out
 

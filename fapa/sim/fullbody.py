@@ -543,7 +543,8 @@ class FullBodyPlant:
             # a position servo adds τ_ff when its target is shifted by τ_ff / kp
             ff = ff + self.feedforward.torques(ref, est.qpos, qdot, dt_control) / self._kp
         bound = self.options.max_tracking_error
-        q_start = np.clip(self.q_desired[self._act_q], enc - bound, enc + bound)
+        # np.clip's values, without its wrapping
+        q_start = np.minimum(np.maximum(self.q_desired[self._act_q], enc - bound), enc + bound)
         self.q_desired[self._act_q] = q_start + dt_control * joints_qdot
         return ServoTargets(q_start, joints_qdot, ff), sol
 
