@@ -392,7 +392,7 @@ class _JointLimits:
         p_max = self.gain * self._dmax[self.indices]
         p_min = self.gain * self._dmin[self.indices]
         v = dt * self.limit
-        return np.hstack([p_max, p_min, v, v])
+        return np.concatenate([p_max, p_min, v, v])
 
 
 # --------------------------------------------------------------------------- controller

@@ -266,7 +266,7 @@ def feasibility_from(
     half = _half_box(tuple(params.box))
     xz = x0[:, 2]
     cu = x0[:, 0] + x0[:, 1] / params.eta  # capture point (z already shifted)
-    tail_vel = np.diff(centres[c_len - 1 :, :], axis=0) / params.dt  # i = C .. P-1
+    tail_vel = (centres[c_len:, :] - centres[c_len - 1 : -1, :]) / params.dt  # i = C .. P-1
     tail = row.s[c_len:] @ tail_vel
     value = cu - xz - tail
     wsum = row.w @ (centres[:c_len, :] - xz[None, :])
@@ -491,7 +491,7 @@ class IsMpc:
         found = True
         if self.solver == "structured":
             margins = problem.feasibility.margins
-            if np.any(margins < -1e-9):
+            if (margins < -1e-9).any():
                 # Eq. (9) is exact: no solve can succeed.
                 statuses = ["INFEASIBLE" if mg < -1e-9 else "NOT_SOLVED" for mg in margins]
                 iters = [0, 0, 0]

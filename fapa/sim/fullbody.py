@@ -638,7 +638,7 @@ class FullBodyPlant:
 
     def _check_warnings(self, t: float) -> None:
         counts = self.data.warning.number.copy()
-        if np.array_equal(counts, self._warnings_seen):
+        if (counts == self._warnings_seen).all():
             return
         new = np.nonzero(counts > self._warnings_seen)[0]
         self._warnings_seen = counts
