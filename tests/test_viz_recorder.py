@@ -109,6 +109,12 @@ def test_decimation_keeps_every_nth_tick(tmp_path: Path) -> None:
     assert rows_of(path, "/robot/com", "Points3D:positions") == 10
 
 
+def test_every_fapa_solve_reaches_the_file_from_the_buffer(recording: Path) -> None:
+    # record_small_run logs 6 FAPA solves; they are buffered and sent at close
+    for entity in ("/fapa/solve_ms", "/fapa/failures", "/fapa/adaptations"):
+        assert rows_of(recording, entity, "Scalars:scalars") == 6, entity
+
+
 def test_bad_arguments_are_refused_with_the_bad_value(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="decimate"):
         RunRecorder(tmp_path / "x.rrd", foot_length=0.2, foot_width=0.1, decimate=0)

@@ -1,7 +1,9 @@
 """Events of a recording: pushes (an arrow while they act) and FAPA solves.
 
 ``robot/push`` shows a push while it acts; ``fapa/{solve_ms,failures,adaptations}``
-are time series (cumulative counts); ``events`` logs pushes and FAPA failures.
+are time series (cumulative counts), buffered and sent as columns every
+``capacity`` solves and at :meth:`EventLog.flush` (one ``log`` call costs about
+as much as a tick's own work); ``events`` logs pushes and FAPA failures.
 """
 
 from __future__ import annotations
@@ -17,10 +19,17 @@ from fapa.viz.style import ADAPTED, PUSH, PUSH_SCALE, PUSH_SHOW_MIN
 
 
 class EventLog:
-    """Pushes and FAPA solves of one recording."""
+    """Pushes and FAPA solves of one recording.
 
-    def __init__(self, sink: RecordingSink) -> None:
+    Args:
+        sink: where to log.
+        capacity: FAPA solves buffered before their series are sent.
+    """
+
+    def __init__(self, sink: RecordingSink, capacity: int = 64) -> None:
         self._sink = sink
+        self._capacity = capacity
+        self._fapa_rows: list[tuple[float, float, float, float]] = []
         self._push_key: tuple[float, float, tuple[float, ...]] | None = None
         self._push_clear_t = -math.inf
         self._fapa_failures = 0
@@ -69,14 +78,25 @@ class EventLog:
             self._fapa_failures += 1
         if adapted:
             self._fapa_adaptations += 1
-        self._sink.at(t)
-        self._sink.log("fapa/solve_ms", rr.Scalars(float(solve_ms)))
-        self._sink.log("fapa/failures", rr.Scalars(float(self._fapa_failures)))
-        self._sink.log("fapa/adaptations", rr.Scalars(float(self._fapa_adaptations)))
+        self._fapa_rows.append(
+            (float(t), float(solve_ms), float(self._fapa_failures), float(self._fapa_adaptations))
+        )
+        if len(self._fapa_rows) >= self._capacity:
+            self.flush()
         if not success:
+            self._sink.at(t)
             self._sink.log(
                 "events",
                 rr.TextLog(
                     f"FAPA found no adapted plan at t={t:.2f} s ({solve_ms:.1f} ms)", level="WARN"
                 ),
             )
+
+    def flush(self) -> None:
+        """Send the buffered FAPA series."""
+        if not self._fapa_rows:
+            return
+        rows = np.asarray(self._fapa_rows)
+        self._fapa_rows.clear()
+        for k, entity in enumerate(("fapa/solve_ms", "fapa/failures", "fapa/adaptations"), 1):
+            self._sink.send(entity, rows[:, 0], rr.Scalars.columns(scalars=rows[:, k]))

@@ -230,6 +230,7 @@ class RunRecorder(KeptIfComplete):
         """Send every buffered tick and body pose to the file."""
         self._ticks.flush()
         self._bodies.flush()
+        self._events.flush()
         self._sink.rec.flush()
 
     def close(self, ok: bool = True) -> Path | None:
@@ -249,6 +250,7 @@ class RunRecorder(KeptIfComplete):
             if ok:
                 self._ticks.flush()
                 self._bodies.flush()
+                self._events.flush()
         except BaseException:
             self._sink.close(ok=False)
             raise
