@@ -28,13 +28,17 @@ from __future__ import annotations
 import logging
 import math
 import time
+from ctypes import c_int
 from dataclasses import dataclass, field, fields, replace
+from functools import lru_cache
 from typing import Literal
 
+import daqp
 import mink
 import mujoco
 import numpy as np
 import pinocchio as pin
+import qpsolvers
 
 from fapa import robot_model
 from fapa.errors import InputError, SolverError
@@ -125,8 +129,11 @@ class PinocchioCentroidal:
 
 
 def _vec3(value: object, what: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    if type(value) is np.ndarray and value.shape == (3,) and value.dtype == np.float64:
+        arr = value  # the common case, checked without NumPy calls
+    else:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (3,) or not all(map(math.isfinite, arr.tolist())):
         raise InputError(f"{what} must be 3 finite numbers, got {value!r}")
     return arr
 
@@ -297,6 +304,27 @@ class _LinearTask(mink.Task):
         return self._jac
 
 
+class _PostureTask(mink.PostureTask):
+    """mink's posture task, its constant Jacobian (identity, free joint zeroed) built once."""
+
+    _jac: np.ndarray | None = None
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        if self._jac is None:
+            jac = super().compute_jacobian(configuration)
+            jac.setflags(write=False)
+            self._jac = jac
+        return self._jac
+
+
+@lru_cache(maxsize=32)
+def _weights(n: int, weight: float) -> np.ndarray:
+    """A task's cost vector: ``n`` times ``weight`` (read-only, shared)."""
+    out = np.full(n, weight)
+    out.setflags(write=False)
+    return out
+
+
 def yaw_rotation(yaw: float) -> np.ndarray:
     """Rotation matrix about the vertical by ``yaw`` [rad]."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -331,6 +359,40 @@ def chain_joints(model: mujoco.MjModel, base: int, body_name: str) -> set[int]:
         joints.update(range(start, start + count))
         body = model.body_parentid[body]
     return joints
+
+
+class _JointLimits:
+    """mink's joint position and velocity limits as one ``G Δq ≤ h``, G built once.
+
+    The rows are those of :class:`mink.ConfigurationLimit` (``gain``) followed
+    by those of :class:`mink.VelocityLimit` (``vmax`` by joint name), in
+    mink's order and arithmetic; only the position rows' right-hand side
+    depends on the configuration.
+    """
+
+    def __init__(self, model: mujoco.MjModel, gain: float, vmax: dict[str, float]) -> None:
+        position = mink.ConfigurationLimit(model, gain=gain)
+        velocity = mink.VelocityLimit(model, vmax)
+        if len(position._ball_qposadr) or position.projection_matrix is None:
+            raise InputError("the whole-body IK handles hinge and slide joint limits only")
+        self.model, self.gain = model, gain
+        self.lower, self.upper, self.indices = position.lower, position.upper, position.indices
+        self.limit = velocity.limit
+        blocks = [position.projection_matrix, -position.projection_matrix]
+        if velocity.projection_matrix is not None:
+            blocks += [velocity.projection_matrix, -velocity.projection_matrix]
+        self.G = np.vstack(blocks)
+        self._dmax = np.empty(model.nv)
+        self._dmin = np.empty(model.nv)
+
+    def rhs(self, q: np.ndarray, dt: float) -> np.ndarray:
+        """h at configuration ``q`` for a step of ``dt`` [s]."""
+        mujoco.mj_differentiatePos(self.model, self._dmax, 1.0, q, self.upper)
+        mujoco.mj_differentiatePos(self.model, self._dmin, 1.0, self.lower, q)
+        p_max = self.gain * self._dmax[self.indices]
+        p_min = self.gain * self._dmin[self.indices]
+        v = dt * self.limit
+        return np.concatenate([p_max, p_min, v, v])
 
 
 # --------------------------------------------------------------------------- controller
@@ -387,7 +449,7 @@ class WholeBodyController:
         self._posture_cost = upper
         self._com_cost = np.full(3, g.com_weight)
         self._com_task = _LinearTask(self._com_cost)
-        self._posture_task = mink.PostureTask(model, cost=upper, gain=0.05)
+        self._posture_task = _PostureTask(model, cost=upper, gain=0.05)
         self._posture_task.set_target(self.posture)
         self._left_task = _LinearTask(np.ones(6))
         self._right_task = _LinearTask(np.ones(6))
@@ -398,10 +460,8 @@ class WholeBodyController:
             for name, v in self.pinocchio.velocity_limits().items()
             if np.isfinite(v) and v < 1e3
         }
-        self.limits: list[mink.Limit] = [
-            mink.ConfigurationLimit(model, gain=0.5),
-            mink.VelocityLimit(model, vmax),
-        ]
+        self.limits = _JointLimits(model, 0.5, vmax)
+        """mink's joint position (gain 0.5) and velocity limits."""
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
@@ -438,8 +498,8 @@ class WholeBodyController:
         to_reference: bool,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         data = self.configuration.data
-        mujoco.mj_jacSite(self.model, data, self._jacp, self._jacr, site)
-        jac = np.vstack([self._jacp, self._jacr])
+        jac = np.empty((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], site)
         pos = data.site_xpos[site]
         rot = data.site_xmat[site].reshape(3, 3)
         if stance:
@@ -451,13 +511,13 @@ class WholeBodyController:
                 target_pos = np.array([pos[0], pos[1], ref.position[2]])
                 target_yaw = yaw_of(rot)
             err = np.concatenate([target_pos - pos, rotation_error(yaw_rotation(target_yaw), rot)])
-            return jac, dt * g.stance * err, np.full(6, g.stance_weight), err
+            return jac, dt * g.stance * err, _weights(6, g.stance_weight), err
         err = np.concatenate([ref.position - pos, rotation_error(yaw_rotation(ref.yaw), rot)])
         vel = np.concatenate([ref.velocity, [0.0, 0.0, ref.yaw_rate]])
         disp = dt * (
             vel + np.concatenate([g.swing_position * err[:3], g.swing_orientation * err[3:]])
         )
-        return jac, disp, np.full(6, g.swing_weight), err
+        return jac, disp, _weights(6, g.swing_weight), err
 
     def _orientation_rows(
         self, body: int, yaw: float, dt: float, g: WholeBodyGains
@@ -508,7 +568,9 @@ class WholeBodyController:
         mujoco.mj_jacSubtreeCom(self.model, data, self._jacp, 1)
         com_error = ref.com - data.subtree_com[1]
         self._com_task.set(
-            self._jacp.copy(), dt * (ref.com_velocity + g.com * com_error), np.full(3, g.com_weight)
+            self._jacp.copy(),
+            dt * (ref.com_velocity + g.com * com_error),
+            _weights(3, g.com_weight),
         )
         left_stance = ref.support in ("double", "left")
         right_stance = ref.support in ("double", "right")
@@ -522,9 +584,9 @@ class WholeBodyController:
         self._right_task.set(jr, dr, wr)
         yaw = mean_yaw(ref.left.yaw, ref.right.yaw)
         jb, db = self._orientation_rows(self._base_body, yaw, dt, g)
-        self._base_task.set(jb, db, np.full(3, g.base_weight))
+        self._base_task.set(jb, db, _weights(3, g.base_weight))
         jt, dtor = self._orientation_rows(self._torso_body, yaw, dt, g)
-        self._torso_task.set(jt, dtor, np.full(3, g.torso_weight))
+        self._torso_task.set(jt, dtor, _weights(3, g.torso_weight))
         self._posture_task.gain = min(1.0, g.posture * dt)
         tasks = [
             self._com_task,
@@ -534,12 +596,7 @@ class WholeBodyController:
             self._torso_task,
             self._posture_task,
         ]
-        try:
-            velocity = mink.solve_ik(
-                conf, tasks, dt, self.solver, damping=g.damping, limits=self.limits
-            )
-        except mink.NoSolutionFound as exc:
-            raise SolverError(f"whole-body IK: {self.solver} found no solution ({exc})") from exc
+        velocity = self._solve_qp(tasks, dt, g.damping)
         return WholeBodySolution(
             velocity=velocity,
             found=True,
@@ -548,6 +605,30 @@ class WholeBodyController:
             left_error=el,
             right_error=er,
         )
+
+    def _solve_qp(self, tasks: list[mink.Task], dt: float, damping: float) -> np.ndarray:
+        """q̇* of the IK QP: what :func:`mink.solve_ik` returns, the limits' G kept.
+
+        mink's objective, and the QP handed to DAQP as qpsolvers hands it
+        (``G Δq ≤ h``, no bounds); other solvers go through mink itself.
+        """
+        conf = self.configuration
+        conf.check_limits(safety_break=False)
+        problem = mink.build_ik(conf, tasks, dt, damping, limits=[])
+        h = self.limits.rhs(conf.q, dt)
+        if self.solver != "daqp":
+            problem.G, problem.h = self.limits.G, h
+            result = qpsolvers.solve_problem(problem, solver=self.solver)
+            found, x = result.found, result.x
+        else:
+            blower = np.full(h.size, -1e30)
+            sense = np.zeros(h.size, dtype=c_int)
+            x, _, exitflag, _ = daqp.solve(problem.P, problem.q, self.limits.G, h, blower, sense)
+            found = exitflag > 0
+        if not found or x is None:
+            raise SolverError(f"whole-body IK: {self.solver} found no solution")
+        velocity: np.ndarray = x / dt
+        return velocity
 
     def initial_configuration(
         self,
