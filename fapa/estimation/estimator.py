@@ -123,12 +123,18 @@ def _pivot_velocities(
     """
     out = body.sole_velocities.copy()
     for i in range(2):
-        f, tau = wrenches[i, :3], wrenches[i, 3:]
-        if f[2] <= 0.0:
+        fz = float(wrenches[i, 2])
+        if fz <= 0.0:
             continue
-        cop = offsets[i] + np.array([-tau[1] / f[2], tau[0] / f[2], 0.0])
-        cop[:2] = np.clip(cop[:2], -half, half)
-        out[i] += np.cross(body.sole_angular_velocities[i], body.sole_rotations[i] @ cop)
+        tx, ty = float(wrenches[i, 3]), float(wrenches[i, 4])
+        x = min(max(float(offsets[i, 0]) - ty / fz, -float(half[0])), float(half[0]))
+        y = min(max(float(offsets[i, 1]) + tx / fz, -float(half[1])), float(half[1]))
+        z = float(offsets[i, 2])
+        r = body.sole_rotations[i] @ np.array([x, y, z])  # the lever, world axes
+        w = body.sole_angular_velocities[i]
+        out[i, 0] += w[1] * r[2] - w[2] * r[1]  # ω × r
+        out[i, 1] += w[2] * r[0] - w[0] * r[2]
+        out[i, 2] += w[0] * r[1] - w[1] * r[0]
     return out
 
 
@@ -162,6 +168,9 @@ class StateEstimator:
     ) -> None:
         self.kin = kinematics
         self._sole_half = 0.5 * np.asarray(sole, dtype=float)
+        # how an acceleration over one period moves (position, velocity[, disturbance])
+        self._accel_effect = np.array([0.5 * dt * dt, dt])
+        self._com_effect = np.array([0.5 * dt * dt, dt, 0.0])
         self.mass = mass
         self.params = params
         self.dt = dt
@@ -220,11 +229,26 @@ class StateEstimator:
         loc = r.localization
         if loc is None or not self._history:
             return
-        _, pos, yaw = min(self._history, key=lambda h: abs(h[0] - loc.stamp))
+        _, pos, yaw = self._nearest(loc.stamp)
         gain = min(1.0, self.dt / self.params.localization_time)
         self._offset += gain * (loc.position - (pos + self._offset))
         yaw_err = _wrap(_quat_yaw(loc.quaternion) - yaw)
         self._yaw_offset = _wrap(self._yaw_offset + gain * yaw_err)
+
+    def _nearest(self, stamp: float) -> tuple[float, np.ndarray, float]:
+        """The history entry nearest in time to ``stamp`` (the older of two as near)."""
+        history = self._history
+        newest = len(history) - 1
+        # entries are one period apart: only the two around the stamp can be the nearest
+        back = min(newest, max(0, int((history[-1][0] - stamp) / self.dt)))
+        best = history[newest - back]
+        for k in (back + 1, back - 1):
+            if 0 <= k <= newest:
+                h = history[newest - k]
+                d, d_best = abs(h[0] - stamp), abs(best[0] - stamp)
+                if d < d_best or (d == d_best and k > back):
+                    best = h
+        return best
 
     # -- update ----------------------------------------------------------------
 
@@ -245,9 +269,8 @@ class StateEstimator:
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat)
         acc_world = rot.reshape(3, 3) @ r.accelerometer + _G
-        dt = self.dt
         if self._ticks > 0:
-            self._base.predict(np.vstack([0.5 * dt * dt * acc_world, dt * acc_world]))
+            self._base.predict(np.outer(self._accel_effect, acc_world))
         for i in range(2):
             if contacts[i] and not was[i]:
                 if r.t - self._lift_off[i] >= MIN_SWING:
@@ -286,7 +309,7 @@ class StateEstimator:
         u = force / self.mass + _G
         v_before = com.x[1].copy()
         if self._ticks > 0:
-            com.predict(np.vstack([0.5 * dt * dt * u, dt * u, np.zeros(3)]))
+            com.predict(np.outer(self._com_effect, u))
         else:
             u = np.zeros(3)
         self._ticks += 1
