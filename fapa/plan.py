@@ -121,6 +121,9 @@ class Plan:
     _starts: np.ndarray = field(init=False, repr=False, compare=False)
     _t_ds: np.ndarray = field(init=False, repr=False, compare=False)
     _anchors: np.ndarray = field(init=False, repr=False, compare=False)
+    _ds_ends: np.ndarray = field(init=False, repr=False, compare=False)
+    _widths: np.ndarray = field(init=False, repr=False, compare=False)
+    _moves: np.ndarray = field(init=False, repr=False, compare=False)
     _end: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -140,9 +143,14 @@ class Plan:
         anchors = pos.copy()
         anchors[0] = 0.5 * (pos[0] + pos[1])
         anchors[n - 1] = 0.5 * (pos[n - 2] + pos[n - 1])
+        t_ds = np.array([f.t_ds for f in self.steps])
         object.__setattr__(self, "_starts", starts)
-        object.__setattr__(self, "_t_ds", np.array([f.t_ds for f in self.steps]))
+        object.__setattr__(self, "_t_ds", t_ds)
         object.__setattr__(self, "_anchors", anchors)
+        # the box moves from anchor j-1 to j over [starts[j], starts[j] + widths[j]]
+        object.__setattr__(self, "_ds_ends", starts[1:] + t_ds[1:])
+        object.__setattr__(self, "_widths", np.maximum(t_ds, 1e-12))
+        object.__setattr__(self, "_moves", anchors[1:] - anchors[:-1])
         object.__setattr__(self, "_end", float(acc))
 
     def __len__(self) -> int:
@@ -196,23 +204,19 @@ class Plan:
         """
         times = np.asarray(times, dtype=float)
         starts = self._starts
-        tds = self._t_ds
-        anchors = self._anchors
         n = len(self.steps)
         if times.size == 0:
             return np.zeros((0, 3))
         # Only transitions that end after the first time and start before the last matter.
-        j0 = int(np.searchsorted(starts[1:] + tds[1:], times[0], side="left")) + 1
-        j1 = int(np.searchsorted(starts[1:], times[-1], side="right")) + 1
+        j0 = int(self._ds_ends.searchsorted(times[0], side="left")) + 1
+        j1 = int(starts[1:].searchsorted(times[-1], side="right")) + 1
         j0, j1 = min(j0, n), min(max(j1, j0), n)
         out = np.empty((times.size, 3))
-        out[:] = anchors[j0 - 1]
+        out[:] = self._anchors[j0 - 1]
         if j1 > j0:
-            js = np.arange(j0, j1)
-            width = np.maximum(tds[js], 1e-12)
-            ramp = (times[:, None] - starts[js][None, :]) / width[None, :]
+            ramp = (times[:, None] - starts[None, j0:j1]) / self._widths[None, j0:j1]
             sig = np.minimum(np.maximum(ramp, 0.0), 1.0)  # np.clip's values, without its wrapping
-            out += sig @ (anchors[js] - anchors[js - 1])
+            out += sig @ self._moves[j0 - 1 : j1 - 1]
         return out
 
     def subplan(self, l: int, count: int) -> tuple[Footstep, ...]:
