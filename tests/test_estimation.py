@@ -158,3 +158,17 @@ def test_a_sole_rocking_about_its_centre_of_pressure_gives_its_pivot_at_rest():
     wrenches[1] = 0.0
     pivots = _pivot_velocities(body, wrenches, np.zeros((2, 3)), half)
     np.testing.assert_allclose(pivots[1], centre_vel[1])
+
+
+def test_the_localization_meets_the_history_entry_nearest_its_stamp(talos):
+    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=0)
+    est = plant.estimator
+    history = est._history
+    rng = np.random.default_rng(1)
+    for stamp in rng.uniform(history[0][0] - 0.05, history[-1][0] + 0.05, 200):
+        expected = min(history, key=lambda h: abs(h[0] - stamp))  # the older of two as near
+        assert est._nearest(float(stamp)) is expected
+    for h in list(history)[::7]:  # stamps on the entries and halfway between
+        assert est._nearest(h[0]) is h
+        expected = min(history, key=lambda e: abs(e[0] - (h[0] + 0.5 * DT)))
+        assert est._nearest(h[0] + 0.5 * DT) is expected
