@@ -259,6 +259,9 @@ class FullBodyPlant:
         self._right_site = model.site(robot_model.RIGHT_SOLE_SITE).id
         self._base = model.body(self.controller.config.base_body).id
         self._terrain = model.geom_bodyid == 0
+        # robot geoms other than the soles: their touching the terrain is a fall
+        self._foreign = ~self._terrain
+        self._foreign[[self._left_geom, self._right_geom]] = False
         self._sole_index = {self._left_geom: 0, self._right_geom: 1}
         self._f6 = np.zeros(6)
         self._cfrc_sum = np.zeros((model.nbody, 6))
@@ -407,15 +410,14 @@ class FullBodyPlant:
         """Names of the bodies, other than the soles, touching the terrain."""
         model, data = self.model, self.data
         pairs = data.contact.geom[: data.ncon]
-        on_terrain = self._terrain[pairs]
-        # the geom of each terrain contact that is not terrain (−1: none)
+        terrain, foreign = self._terrain[pairs], self._foreign[pairs]
+        # per contact: the robot geom other than a sole that touches the terrain (−1: none)
         other = np.where(
-            on_terrain[:, 0] & ~on_terrain[:, 1],
+            terrain[:, 0] & foreign[:, 1],
             pairs[:, 1],
-            np.where(on_terrain[:, 1] & ~on_terrain[:, 0], pairs[:, 0], -1),
+            np.where(terrain[:, 1] & foreign[:, 0], pairs[:, 0], -1),
         )
-        other = other[(other >= 0) & (other != self._left_geom) & (other != self._right_geom)]
-        bodies = dict.fromkeys(int(model.geom_bodyid[g]) for g in other)
+        bodies = dict.fromkeys(int(model.geom_bodyid[g]) for g in other if g >= 0)
         return [str(model.body(b).name) for b in bodies]
 
     def fall_reason(self) -> str | None:
