@@ -30,7 +30,7 @@ from fapa import atomic, checks
 from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
 from fapa.errors import FapaError, InputError
 from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolver
-from fapa.plan import Plan, rotation
+from fapa.plan import Plan
 from fapa.planner.replan import Replanner, ReplanParams
 from fapa.robot import RobotParams, available_robots, load_robot
 from fapa.scene import Scene, load_scene
@@ -530,7 +530,7 @@ class _Walk:
             com_velocity=vel,
             zmp=self.reference.zmp.copy(),
             capture_point=com + vel / self.params.eta,
-            box_centre=_world_box_centre(problem),
+            box_centre=problem.point_to_world(problem.centres[0]),  # one tick ahead
             box_size=np.asarray(self.params.box),
             box_yaw=problem.yaw,
             zmp_prediction=result.zmp_prediction[::10],
@@ -558,13 +558,6 @@ class _Walk:
         if k % 10 == 0:
             rr.log_plan(t, self.plan, self.plan.executed(t - self.params.dt), self.adapted)
             rr.log_timing(t, self.candidate, self.plan)
-
-
-def _world_box_centre(problem: MpcProblem) -> np.ndarray:
-    """The moving box's centre [m] (world) at the problem's first sample, one tick ahead."""
-    c = problem.centres[0]
-    xy = problem.origin[:2] + rotation(problem.yaw) @ c[:2]
-    return np.array([xy[0], xy[1], problem.origin[2] + c[2]])
 
 
 def _summary(
