@@ -81,6 +81,9 @@ class ModelConfig:
         sole_thickness: height of the sole collision box above the sole frame [m].
         armature: rotor inertia reflected on each actuated joint [kg m²].
         exclude: pairs of body names whose contacts are ignored.
+        self_collision: regular expression on body names: the collision geoms of
+            the bodies it matches touch each other and the terrain, those of the
+            others only the terrain (None: every body touches every other).
         servos: servo gain groups, the first match wins.
         posture: joint name → angle of the walking posture [rad] (others 0).
     """
@@ -102,6 +105,7 @@ class ModelConfig:
     sole_thickness: float
     armature: float
     exclude: tuple[tuple[str, str], ...]
+    self_collision: str | None
     servos: tuple[ServoGroup, ...]
     posture: tuple[tuple[str, float], ...]
 
@@ -177,9 +181,21 @@ def model_config(robot: RobotParams) -> ModelConfig:
         sole_thickness=float(table.get("sole_thickness", 0.02)),
         armature=float(table.get("armature", 0.0)),
         exclude=exclude,
+        self_collision=_pattern(table.get("self_collision"), f"{where} self_collision"),
         servos=servos,
         posture=posture,
     )
+
+
+def _pattern(value: Any, where: str) -> str | None:
+    """A regular expression of robot.toml, checked (None when absent)."""
+    if value is None:
+        return None
+    try:
+        re.compile(str(value))
+    except re.error as exc:
+        raise RobotError(f"{where}: not a regular expression ({exc})") from exc
+    return str(value)
 
 
 def _sole_links(table: Any) -> SoleLinks | None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -141,3 +142,38 @@ def test_leg_servos_have_softer_swing_gains(talos):
     knee, shoulder = cfg.servo_for("leg_left_4_joint"), cfg.servo_for("arm_left_1_joint")
     assert knee.swing_kp is not None and knee.swing_kp < knee.kp
     assert shoulder.swing_kp is None
+
+
+def _touch(model: mujoco.MjModel, a: int, b: int) -> bool:
+    """MuJoCo's contact filter on the contact bits of geoms a and b."""
+    ta, ca = model.geom_contype[a], model.geom_conaffinity[a]
+    tb, cb = model.geom_contype[b], model.geom_conaffinity[b]
+    return bool((ta & cb) or (tb & ca))
+
+
+def _collision_geom(model: mujoco.MjModel, body: str) -> int:
+    """The first collision geom of a body."""
+    b = model.body(body).id
+    return next(
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == b and model.geom_group[g] == mjcf.COLLISION_GROUP
+    )
+
+
+def test_only_the_self_collision_bodies_touch_each_other(model):
+    thigh, shin = (
+        _collision_geom(model, "leg_left_3_link"),
+        _collision_geom(model, "leg_right_4_link"),
+    )
+    arm, torso = _collision_geom(model, "arm_left_4_link"), _collision_geom(model, "torso_2_link")
+    block = model.geom("block_0").id
+    assert _touch(model, thigh, shin)  # the legs meet each other
+    assert not _touch(model, arm, torso) and not _touch(model, arm, thigh)
+    assert _touch(model, arm, block) and _touch(model, torso, block)  # a fall on the arm counts
+
+
+def test_a_malformed_self_collision_pattern_is_rejected(talos):
+    extra = {**talos.extra, "model": {**talos.extra["model"], "self_collision": "leg_(.*"}}
+    with pytest.raises(RobotError, match="self_collision: not a regular expression"):
+        robot_model.model_config(replace(talos, extra=extra))

@@ -22,7 +22,8 @@ copy kept in this repository). The build, in memory:
 Collision bits: terrain geoms have ``contype=1, conaffinity=0``; robot
 collision geoms ``contype=2, conaffinity=3`` (they touch the terrain and each
 other); the foot's geoms ``conaffinity=2`` (robot only: the sole box is the
-foot for the terrain).
+foot for the terrain); with ``[model] self_collision``, the geoms of the
+bodies it does not match ``contype=0, conaffinity=1`` (the terrain only).
 """
 
 from __future__ import annotations
@@ -121,11 +122,13 @@ def _collision_mask(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
             geom.group = VISUAL_GROUP
             continue
         geom.group = COLLISION_GROUP
-        geom.contype = ROBOT_CONTYPE
-        # the ankle mesh reaches the sole plane: the sole box is the foot for the terrain
-        geom.conaffinity = (
-            ROBOT_CONTYPE if body in sole_parents else ROBOT_CONTYPE | TERRAIN_CONTYPE
-        )
+        if body in sole_parents:
+            # the ankle mesh reaches the sole plane: the sole box is the foot for the terrain
+            geom.contype, geom.conaffinity = ROBOT_CONTYPE, ROBOT_CONTYPE
+        elif cfg.self_collision is None or re.fullmatch(cfg.self_collision, body):
+            geom.contype, geom.conaffinity = ROBOT_CONTYPE, ROBOT_CONTYPE | TERRAIN_CONTYPE
+        else:
+            geom.contype, geom.conaffinity = 0, TERRAIN_CONTYPE  # the terrain only
         geom.friction = [cfg.friction, 0.005, 0.0001]
 
 
