@@ -362,13 +362,15 @@ def chain_joints(model: mujoco.MjModel, base: int, body_name: str) -> set[int]:
 
 
 class _JointLimits:
-    """mink's joint position and velocity limits as one ``G Δq ≤ h``, G built once.
+    """mink's joint position and velocity limits as bounds ``lower ≤ Δq ≤ upper``.
 
-    The rows are those of :class:`mink.ConfigurationLimit` (``gain``) followed
-    by those of :class:`mink.VelocityLimit` (``vmax`` by joint name), in
-    mink's order and arithmetic; only the position rows' right-hand side
-    depends on the configuration.
+    :class:`mink.ConfigurationLimit` (``gain``) and :class:`mink.VelocityLimit`
+    (``vmax`` by joint name) are rows of a selection matrix, ``±Δq_i ≤ h``: the
+    same set as the box intersecting them, in mink's arithmetic for each bound.
+    The free joint's coordinates are unbounded (±1e30, DAQP's infinity).
     """
+
+    INF = 1e30
 
     def __init__(self, model: mujoco.MjModel, gain: float, vmax: dict[str, float]) -> None:
         position = mink.ConfigurationLimit(model, gain=gain)
@@ -377,22 +379,24 @@ class _JointLimits:
             raise InputError("the whole-body IK handles hinge and slide joint limits only")
         self.model, self.gain = model, gain
         self.lower, self.upper, self.indices = position.lower, position.upper, position.indices
-        self.limit = velocity.limit
-        blocks = [position.projection_matrix, -position.projection_matrix]
-        if velocity.projection_matrix is not None:
-            blocks += [velocity.projection_matrix, -velocity.projection_matrix]
-        self.G = np.vstack(blocks)
+        self._velocity = (np.asarray(velocity.indices, dtype=int), np.asarray(velocity.limit))
         self._dmax = np.empty(model.nv)
         self._dmin = np.empty(model.nv)
 
-    def rhs(self, q: np.ndarray, dt: float) -> np.ndarray:
-        """h at configuration ``q`` for a step of ``dt`` [s]."""
+    def bounds(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) bounds (nv,) on Δq at configuration ``q`` for a step of ``dt`` [s]."""
         mujoco.mj_differentiatePos(self.model, self._dmax, 1.0, q, self.upper)
         mujoco.mj_differentiatePos(self.model, self._dmin, 1.0, self.lower, q)
-        p_max = self.gain * self._dmax[self.indices]
-        p_min = self.gain * self._dmin[self.indices]
-        v = dt * self.limit
-        return np.concatenate([p_max, p_min, v, v])
+        nv = self.model.nv
+        lower, upper = np.full(nv, -self.INF), np.full(nv, self.INF)
+        lower[self.indices] = -(self.gain * self._dmin[self.indices])
+        upper[self.indices] = self.gain * self._dmax[self.indices]
+        vi, limit = self._velocity
+        if vi.size:
+            v = dt * limit
+            lower[vi] = np.maximum(lower[vi], -v)
+            upper[vi] = np.minimum(upper[vi], v)
+        return lower, upper
 
 
 # --------------------------------------------------------------------------- controller
@@ -462,6 +466,7 @@ class WholeBodyController:
         }
         self.limits = _JointLimits(model, 0.5, vmax)
         """mink's joint position (gain 0.5) and velocity limits."""
+        self._no_rows = np.zeros((0, model.nv))
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
@@ -607,23 +612,23 @@ class WholeBodyController:
         )
 
     def _solve_qp(self, tasks: list[mink.Task], dt: float, damping: float) -> np.ndarray:
-        """q̇* of the IK QP: what :func:`mink.solve_ik` returns, the limits' G kept.
+        """q̇* of the IK QP: mink's objective, its joint limits as bounds on Δq.
 
-        mink's objective, and the QP handed to DAQP as qpsolvers hands it
-        (``G Δq ≤ h``, no bounds); other solvers go through mink itself.
+        DAQP is called directly with the bounds as its simple bounds (no
+        constraint rows); other solvers go through qpsolvers.
         """
         conf = self.configuration
         conf.check_limits(safety_break=False)
         problem = mink.build_ik(conf, tasks, dt, damping, limits=[])
-        h = self.limits.rhs(conf.q, dt)
+        lower, upper = self.limits.bounds(conf.q, dt)
         if self.solver != "daqp":
-            problem.G, problem.h = self.limits.G, h
+            problem.lb, problem.ub = lower, upper
             result = qpsolvers.solve_problem(problem, solver=self.solver)
             found, x = result.found, result.x
         else:
-            blower = np.full(h.size, -1e30)
-            sense = np.zeros(h.size, dtype=c_int)
-            x, _, exitflag, _ = daqp.solve(problem.P, problem.q, self.limits.G, h, blower, sense)
+            # DAQP takes bounds on every variable as its first constraints (no rows of A)
+            sense = np.zeros(lower.size, dtype=c_int)
+            x, _, exitflag, _ = daqp.solve(problem.P, problem.q, self._no_rows, upper, lower, sense)
             found = exitflag > 0
         if not found or x is None:
             raise SolverError(f"whole-body IK: {self.solver} found no solution")

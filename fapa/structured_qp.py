@@ -88,6 +88,13 @@ class StructuredSolver:
             self._eye = (eye, self._aha * eye)
         return self._eye
 
+    def _hsolve(self, g: np.ndarray) -> np.ndarray:
+        """H⁻¹ g for (C, m) g: one tridiagonal solve, O(C), not the dense H⁻¹."""
+        _, _, y, info = dptsv(self._diag, self._off, g)
+        if info != 0:
+            raise InputError("StructuredSolver: the Hessian is not positive definite")
+        return np.asarray(y)
+
     def _hmul(self, x: np.ndarray) -> np.ndarray:
         """H @ x for (C, m) x, using the tridiagonal structure."""
         out = self._diag[:, None] * x
@@ -120,7 +127,7 @@ class StructuredSolver:
             ii, jj = np.nonzero(state)
             if ii.size <= self.range_space_max:
                 if y is None:
-                    y = self._hinv @ g
+                    y = self._hsolve(g)
                     ay = self.a @ y
                 step = self._range_space(state, ii, jj, g, b, lower, upper, y, ay)
             else:
