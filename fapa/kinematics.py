@@ -317,6 +317,27 @@ class _PostureTask(mink.PostureTask):
         return self._jac
 
 
+def _objective(
+    conf: mink.Configuration, tasks: list[mink.Task], damping: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """mink's IK objective (H, c) of tasks with weighted residuals, in mink's arithmetic.
+
+    ``½ Δqᵀ H Δq + cᵀ Δq`` with ``H = WᵀW + (damping + Σ μ) I`` and
+    ``c = −eᵀW`` for the stacked weighted Jacobians W and errors e.
+    """
+    jacobians, errors, mu = [], [], 0.0
+    for task in tasks:
+        weighted_jacobian, weighted_error, task_mu = task.compute_qp_residual(conf)
+        jacobians.append(weighted_jacobian)
+        errors.append(weighted_error)
+        mu += task_mu
+    W = np.vstack(jacobians)
+    H = W.T @ W
+    c = -(np.concatenate(errors) @ W)
+    H.flat[:: len(c) + 1] += damping + mu
+    return H, c
+
+
 @lru_cache(maxsize=32)
 def _weights(n: int, weight: float) -> np.ndarray:
     """A task's cost vector: ``n`` times ``weight`` (read-only, shared)."""
@@ -618,17 +639,16 @@ class WholeBodyController:
         constraint rows); other solvers go through qpsolvers.
         """
         conf = self.configuration
-        conf.check_limits(safety_break=False)
-        problem = mink.build_ik(conf, tasks, dt, damping, limits=[])
+        H, c = _objective(conf, tasks, damping)
         lower, upper = self.limits.bounds(conf.q, dt)
         if self.solver != "daqp":
-            problem.lb, problem.ub = lower, upper
+            problem = qpsolvers.Problem(H, c, lb=lower, ub=upper)
             result = qpsolvers.solve_problem(problem, solver=self.solver)
             found, x = result.found, result.x
         else:
             # DAQP takes bounds on every variable as its first constraints (no rows of A)
             sense = np.zeros(lower.size, dtype=c_int)
-            x, _, exitflag, _ = daqp.solve(problem.P, problem.q, self._no_rows, upper, lower, sense)
+            x, _, exitflag, _ = daqp.solve(H, c, self._no_rows, upper, lower, sense)
             found = exitflag > 0
         if not found or x is None:
             raise SolverError(f"whole-body IK: {self.solver} found no solution")

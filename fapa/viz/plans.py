@@ -44,9 +44,9 @@ class PlanLog:
         self._half_sole = half_sole
         self.candidate: Plan | None = None
         """The candidate plan, once logged."""
-        # What was last drawn (the objects themselves: an id() can be reused).
-        self._drawn: tuple[Plan, int, tuple[int, int] | None] | None = None
-        self._adapted_shown = False
+        # The footsteps last drawn as executed and as adapted.
+        self._executed: tuple[Footstep, ...] | None = None
+        self._adapted: tuple[int, tuple[Footstep, ...]] = (0, ())
 
     def footsteps(
         self, steps: Sequence[Footstep], kind: str, color: Rgba, first: int = 0
@@ -86,24 +86,23 @@ class PlanLog:
             raise InputError(f"executed={executed} outside 0..{n}")
         if adapted is not None and len(adapted) and (adapted.start < 0 or adapted[-1] >= n):
             raise InputError(f"adapted footsteps {adapted} outside 0..{n - 1}")
-        span = None if adapted is None else (adapted.start, adapted.stop)
-        drawn = self._drawn
-        if drawn is None or drawn[0] is not plan or drawn[1:] != (int(executed), span):
-            self._drawn = (plan, int(executed), span)
+        # Each layer is drawn again only when its footsteps change (an override
+        # replaces the plan but seldom the footsteps already taken).
+        done = plan.steps[:executed]
+        if done != self._executed:
+            self._executed = done
             self._sink.at(t)
             if executed > 0:
-                self._sink.log(
-                    "plan/executed", self.footsteps(plan.steps[:executed], "executed", EXECUTED)
-                )
+                self._sink.log("plan/executed", self.footsteps(done, "executed", EXECUTED))
             else:
                 self._sink.log("plan/executed", rr.Clear(recursive=False))
-            if adapted is not None and len(adapted):
-                steps = [plan.steps[j] for j in adapted]
-                self._sink.log(
-                    "plan/adapted", self.footsteps(steps, "adapted", ADAPTED, adapted.start)
-                )
-                self._adapted_shown = True
-            elif self._adapted_shown:
+        first = 0 if adapted is None else adapted.start
+        shown = (first, () if adapted is None else tuple(plan.steps[j] for j in adapted))
+        if shown != self._adapted:
+            self._sink.at(t)
+            if shown[1]:
+                self._sink.log("plan/adapted", self.footsteps(shown[1], "adapted", ADAPTED, first))
+            else:
                 self._sink.log("plan/adapted", rr.Clear(recursive=False))
-                self._adapted_shown = False
+            self._adapted = shown
         self._timing.log(t, self.candidate if self.candidate is not None else plan, plan)
