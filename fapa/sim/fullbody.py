@@ -566,12 +566,13 @@ class FullBodyPlant:
         pushing = any(
             s.push.start < t_end and t0 < s.push.start + s.push.duration for s in self._pushes
         )
-        ctrl, start, velocity, offset = data.ctrl, targets.start, targets.velocity, targets.offset
+        # the servo targets of every sub-step: start + ((i + 1) h) velocity + offset
+        ctrls = targets.velocity[None, :] * (h * np.arange(1, n_sub + 1))[:, None]
+        np.add(targets.start, ctrls, out=ctrls)
+        np.add(ctrls, targets.offset, out=ctrls)
+        ctrl = data.ctrl
         for i in range(n_sub):
-            # ctrl = start + ((i + 1) h) velocity + offset, without temporaries
-            np.multiply(velocity, (i + 1) * h, out=ctrl)
-            np.add(start, ctrl, out=ctrl)
-            np.add(ctrl, offset, out=ctrl)
+            ctrl[:] = ctrls[i]
             if pushing:
                 data.xfrc_applied[self._base, :3] = self._push_force(float(data.time), h)
             mujoco.mj_step(model, data)
