@@ -28,20 +28,17 @@ from __future__ import annotations
 import logging
 import math
 import time
-from ctypes import c_int
 from dataclasses import dataclass, field, fields, replace
-from functools import lru_cache
 from typing import Literal
 
-import daqp
 import mink
 import mujoco
 import numpy as np
 import pinocchio as pin
-import qpsolvers
 
 from fapa import robot_model
 from fapa.errors import InputError, SolverError
+from fapa.ik import JointLimits, LinearTask, PostureTask, objective, solve_qp, weights
 from fapa.robot import RobotParams
 
 log = logging.getLogger(__name__)
@@ -277,75 +274,6 @@ class WholeBodySolution:
     right_error: np.ndarray
 
 
-# --------------------------------------------------------------------------- tasks
-
-
-class _LinearTask(mink.Task):
-    """A task whose Jacobian and wanted displacement are set from outside each tick.
-
-    mink minimises ``‖cost · (J Δq + gain · e)‖²``; with ``gain = 1`` and
-    ``e = −Δx*`` that is ``‖cost · (J Δq − Δx*)‖²``.
-    """
-
-    def __init__(self, cost: np.ndarray) -> None:
-        super().__init__(cost=np.asarray(cost, dtype=float).copy(), gain=1.0)
-        self._jac = np.zeros((len(self.cost), 0))
-        self._err = np.zeros(len(self.cost))
-
-    def set(self, jacobian: np.ndarray, displacement: np.ndarray, cost: np.ndarray) -> None:
-        self._jac = jacobian
-        self._err = -displacement
-        self.cost = cost
-
-    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
-        return self._err
-
-    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        return self._jac
-
-
-class _PostureTask(mink.PostureTask):
-    """mink's posture task, its constant Jacobian (identity, free joint zeroed) built once."""
-
-    _jac: np.ndarray | None = None
-
-    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
-        if self._jac is None:
-            jac = super().compute_jacobian(configuration)
-            jac.setflags(write=False)
-            self._jac = jac
-        return self._jac
-
-
-def _objective(
-    conf: mink.Configuration, tasks: list[mink.Task], damping: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """mink's IK objective (H, c) of tasks with weighted residuals, in mink's arithmetic.
-
-    ``½ Δqᵀ H Δq + cᵀ Δq`` with ``H = WᵀW + (damping + Σ μ) I`` and
-    ``c = −eᵀW`` for the stacked weighted Jacobians W and errors e.
-    """
-    jacobians, errors, mu = [], [], 0.0
-    for task in tasks:
-        weighted_jacobian, weighted_error, task_mu = task.compute_qp_residual(conf)
-        jacobians.append(weighted_jacobian)
-        errors.append(weighted_error)
-        mu += task_mu
-    W = np.vstack(jacobians)
-    H = W.T @ W
-    c = -(np.concatenate(errors) @ W)
-    H.flat[:: len(c) + 1] += damping + mu
-    return H, c
-
-
-@lru_cache(maxsize=32)
-def _weights(n: int, weight: float) -> np.ndarray:
-    """A task's cost vector: ``n`` times ``weight`` (read-only, shared)."""
-    out = np.full(n, weight)
-    out.setflags(write=False)
-    return out
-
-
 def yaw_rotation(yaw: float) -> np.ndarray:
     """Rotation matrix about the vertical by ``yaw`` [rad]."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -380,44 +308,6 @@ def chain_joints(model: mujoco.MjModel, base: int, body_name: str) -> set[int]:
         joints.update(range(start, start + count))
         body = model.body_parentid[body]
     return joints
-
-
-class _JointLimits:
-    """mink's joint position and velocity limits as bounds ``lower ≤ Δq ≤ upper``.
-
-    :class:`mink.ConfigurationLimit` (``gain``) and :class:`mink.VelocityLimit`
-    (``vmax`` by joint name) are rows of a selection matrix, ``±Δq_i ≤ h``: the
-    same set as the box intersecting them, in mink's arithmetic for each bound.
-    The free joint's coordinates are unbounded (±1e30, DAQP's infinity).
-    """
-
-    INF = 1e30
-
-    def __init__(self, model: mujoco.MjModel, gain: float, vmax: dict[str, float]) -> None:
-        position = mink.ConfigurationLimit(model, gain=gain)
-        velocity = mink.VelocityLimit(model, vmax)
-        if len(position._ball_qposadr) or position.projection_matrix is None:
-            raise InputError("the whole-body IK handles hinge and slide joint limits only")
-        self.model, self.gain = model, gain
-        self.lower, self.upper, self.indices = position.lower, position.upper, position.indices
-        self._velocity = (np.asarray(velocity.indices, dtype=int), np.asarray(velocity.limit))
-        self._dmax = np.empty(model.nv)
-        self._dmin = np.empty(model.nv)
-
-    def bounds(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) bounds (nv,) on Δq at configuration ``q`` for a step of ``dt`` [s]."""
-        mujoco.mj_differentiatePos(self.model, self._dmax, 1.0, q, self.upper)
-        mujoco.mj_differentiatePos(self.model, self._dmin, 1.0, self.lower, q)
-        nv = self.model.nv
-        lower, upper = np.full(nv, -self.INF), np.full(nv, self.INF)
-        lower[self.indices] = -(self.gain * self._dmin[self.indices])
-        upper[self.indices] = self.gain * self._dmax[self.indices]
-        vi, limit = self._velocity
-        if vi.size:
-            v = dt * limit
-            lower[vi] = np.maximum(lower[vi], -v)
-            upper[vi] = np.minimum(upper[vi], v)
-        return lower, upper
 
 
 # --------------------------------------------------------------------------- controller
@@ -473,21 +363,20 @@ class WholeBodyController:
             )
         self._posture_cost = upper
         self._com_cost = np.full(3, g.com_weight)
-        self._com_task = _LinearTask(self._com_cost)
-        self._posture_task = _PostureTask(model, cost=upper, gain=0.05)
+        self._com_task = LinearTask(self._com_cost)
+        self._posture_task = PostureTask(model, cost=upper, gain=0.05)
         self._posture_task.set_target(self.posture)
-        self._left_task = _LinearTask(np.ones(6))
-        self._right_task = _LinearTask(np.ones(6))
-        self._base_task = _LinearTask(np.full(3, g.base_weight))
-        self._torso_task = _LinearTask(np.full(3, g.torso_weight))
+        self._left_task = LinearTask(np.ones(6))
+        self._right_task = LinearTask(np.ones(6))
+        self._base_task = LinearTask(np.full(3, g.base_weight))
+        self._torso_task = LinearTask(np.full(3, g.torso_weight))
         vmax = {
             name: g.velocity_scale * v
             for name, v in self.pinocchio.velocity_limits().items()
             if np.isfinite(v) and v < 1e3
         }
-        self.limits = _JointLimits(model, 0.5, vmax)
+        self.limits = JointLimits(model, 0.5, vmax)
         """mink's joint position (gain 0.5) and velocity limits."""
-        self._no_rows = np.zeros((0, model.nv))
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
@@ -537,13 +426,13 @@ class WholeBodyController:
                 target_pos = np.array([pos[0], pos[1], ref.position[2]])
                 target_yaw = yaw_of(rot)
             err = np.concatenate([target_pos - pos, rotation_error(yaw_rotation(target_yaw), rot)])
-            return jac, dt * g.stance * err, _weights(6, g.stance_weight), err
+            return jac, dt * g.stance * err, weights(6, g.stance_weight), err
         err = np.concatenate([ref.position - pos, rotation_error(yaw_rotation(ref.yaw), rot)])
         vel = np.concatenate([ref.velocity, [0.0, 0.0, ref.yaw_rate]])
         disp = dt * (
             vel + np.concatenate([g.swing_position * err[:3], g.swing_orientation * err[3:]])
         )
-        return jac, disp, _weights(6, g.swing_weight), err
+        return jac, disp, weights(6, g.swing_weight), err
 
     def _orientation_rows(
         self, body: int, yaw: float, dt: float, g: WholeBodyGains
@@ -596,7 +485,7 @@ class WholeBodyController:
         self._com_task.set(
             self._jacp.copy(),
             dt * (ref.com_velocity + g.com * com_error),
-            _weights(3, g.com_weight),
+            weights(3, g.com_weight),
         )
         left_stance = ref.support in ("double", "left")
         right_stance = ref.support in ("double", "right")
@@ -610,9 +499,9 @@ class WholeBodyController:
         self._right_task.set(jr, dr, wr)
         yaw = mean_yaw(ref.left.yaw, ref.right.yaw)
         jb, db = self._orientation_rows(self._base_body, yaw, dt, g)
-        self._base_task.set(jb, db, _weights(3, g.base_weight))
+        self._base_task.set(jb, db, weights(3, g.base_weight))
         jt, dtor = self._orientation_rows(self._torso_body, yaw, dt, g)
-        self._torso_task.set(jt, dtor, _weights(3, g.torso_weight))
+        self._torso_task.set(jt, dtor, weights(3, g.torso_weight))
         self._posture_task.gain = min(1.0, g.posture * dt)
         tasks = [
             self._com_task,
@@ -633,25 +522,11 @@ class WholeBodyController:
         )
 
     def _solve_qp(self, tasks: list[mink.Task], dt: float, damping: float) -> np.ndarray:
-        """q̇* of the IK QP: mink's objective, its joint limits as bounds on Δq.
-
-        DAQP is called directly with the bounds as its simple bounds (no
-        constraint rows); other solvers go through qpsolvers.
-        """
+        """q̇* of the IK QP (:mod:`fapa.ik`): mink's objective, the joint limits as bounds."""
         conf = self.configuration
-        H, c = _objective(conf, tasks, damping)
+        H, c = objective(conf, tasks, damping)
         lower, upper = self.limits.bounds(conf.q, dt)
-        if self.solver != "daqp":
-            problem = qpsolvers.Problem(H, c, lb=lower, ub=upper)
-            result = qpsolvers.solve_problem(problem, solver=self.solver)
-            found, x = result.found, result.x
-        else:
-            # DAQP takes bounds on every variable as its first constraints (no rows of A)
-            sense = np.zeros(lower.size, dtype=c_int)
-            x, _, exitflag, _ = daqp.solve(H, c, self._no_rows, upper, lower, sense)
-            found = exitflag > 0
-        if not found or x is None:
-            raise SolverError(f"whole-body IK: {self.solver} found no solution")
+        x = solve_qp(H, c, lower, upper, self.solver)
         velocity: np.ndarray = x / dt
         return velocity
 
