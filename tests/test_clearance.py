@@ -60,3 +60,27 @@ def test_the_sole_rises_above_a_riser_before_it_moves_over_it():
     final_ref, final = out[-1]
     np.testing.assert_allclose(final.position, final_ref.position, atol=1e-3)
     assert float(np.linalg.norm(final.velocity)) < 0.05
+
+
+def test_a_lift_before_the_step_up_adds_no_lag():
+    """The reference rises in place first (as :func:`fapa.swing.swing_step` does going
+    up), the sole held from the start because its grown footprint already reaches the
+    riser: once the reference is high enough to move on, the sole moves with it."""
+    riser = 0.115  # toe at 0.105, within the 0.015 m margin of the riser
+    stair = (Block(0.0, 0.0, 1.0, 1.0, 0.0), Block(riser + 0.5, 0.0, 1.0, 1.0, 0.05))
+    clearance = SwingClearance(stair, 0.21, 0.13)
+    p0 = np.array([0.0, -0.1, 0.0])
+    clearance.start(SwingState.at_rest(p0, 0.0))
+    n, lift = 60, 20
+    moved = []
+    for k in range(1, n + 1):
+        z = 0.08 * min(k / lift, 1.0)  # rises in place, then stays high
+        u = max(k - lift, 0) / (n - lift)
+        x = 0.5 * (10 * u**3 - 15 * u**4 + 6 * u**5)
+        ref = SwingState(np.array([x, -0.1, z]), np.zeros(3), np.zeros(3), 0.0)
+        sole = clearance.step(ref)
+        if k > lift:
+            moved.append((x, float(sole.position[0])))
+    assert clearance.held_ticks > 0  # it was held while low
+    for x_ref, x_sole in moved:
+        assert x_sole == x_ref  # and follows the reference as soon as that moves

@@ -138,6 +138,21 @@ class SwingClearance:
         (p0, y0, v0, w0), (p1, y1, v1, w1) = self._history[k], self._history[k + 1]
         return p0 + f * (p1 - p0), y0 + f * (y1 - y0), v0 + f * (v1 - v0), w0 + f * (w1 - w0)
 
+    def _unmoved(self, clock: float) -> float:
+        """The clock moved on over the references that did not move the held sole.
+
+        While the reference stands still horizontally (the lift before a step
+        up), holding the sole withholds nothing: those ticks add no lag.
+        """
+        xy, yaw, _, _ = self._at(clock)
+        k = math.ceil(clock)
+        while k < len(self._history) and self._history[k][1] == yaw:
+            if not (self._history[k][0] == xy).all():
+                break
+            clock = float(k)
+            k += 1
+        return clock
+
     def _catch_up(self, now: int) -> tuple[float, float]:
         """Clock and pace at tick ``now``: a smoothstep takes the lag of the release to 0."""
         if self._release is None:
@@ -167,6 +182,8 @@ class SwingClearance:
         )
         now = len(self._history) - 1
         height = float(ref.position[2])
+        if self._holding:
+            self._clock = self._unmoved(self._clock)
         if self._holding and not self._blocked(self._clock + 1.0, height):
             # free again: rejoin the reference smoothly
             lag = now - self._clock
