@@ -15,6 +15,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dposv
 
 from fapa.kinematics import PinocchioCentroidal, WholeBodyReference
 
@@ -89,7 +90,9 @@ class InverseDynamics:
             if w > 0.0
         ]
         gram = sum(w * j[:, :6].T @ j[:, :6] for w, j in jacs)
-        lam = np.linalg.solve(gram, tau[:6])
+        _, lam, info = dposv(gram, tau[:6])  # Σ w Jᵀ J of the supporting soles: SPD
+        if info != 0:
+            lam = np.linalg.solve(gram, tau[:6])
         for w, j in jacs:
             tau[6:] -= j[:, 6:].T @ (w * j[:, :6] @ lam)
         self.last = tau[self._act_v]

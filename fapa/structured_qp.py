@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.lapack import dptsv
+from scipy.linalg.lapack import dposv, dptsv
 
 from fapa.errors import InputError
 
@@ -178,10 +178,14 @@ class StructuredSolver:
         kmat[:m, m:] = kmat[m:, :m].T
         kmat[m:, m:] = hinv[ii[:, None], ii] * same
         rhs = np.concatenate([b + ay, fixed + y[ii, jj]])
-        try:
-            mu = np.linalg.solve(kmat, rhs)
-        except np.linalg.LinAlgError:
-            return None
+        # the Gram matrix of the active constraints in the H⁻¹ metric: Cholesky,
+        # LU when independent constraints are not (semidefinite)
+        _, mu, info = dposv(kmat, rhs)
+        if info != 0:
+            try:
+                mu = np.linalg.solve(kmat, rhs)
+            except np.linalg.LinAlgError:
+                return None
         x = ha[:, None] * mu[None, :m] - y
         if k:
             x += hinv[ii].T @ (onehot * mu[m:, None])
