@@ -43,7 +43,8 @@ class TickRecord:
         margins: (3,) feasibility margins of eq. (9) [m].
         com_reference: (3,) CoM reference sent to the kinematic controller [m], if any.
         sole_measured: measured sole poses (full-body plants).
-        contact_forces: side → (3,) sole contact force [N] (full-body plants).
+        contact_forces: side → (3,) sole contact force [N], the mean over the tick
+            (full-body plants).
         tracking_error: name → error (e.g. ``"com"``, ``"swing"``) [m].
         body_positions: (B, 3) body positions [m] (full-body plants).
         body_quaternions: (B, 4) body orientations, xyzw (full-body plants).

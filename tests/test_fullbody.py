@@ -149,6 +149,10 @@ def test_the_soles_carry_the_weight(stood, talos):
     li, ri = plant.contact_impulse()
     assert (li + ri)[2] == pytest.approx(talos.mass * GRAVITY * DT, rel=0.05)
     assert abs(left.force[2] - right.force[2]) < 0.1 * talos.mass * GRAVITY
+    # the tick's mean force is the impulse over the tick
+    fl, fr = plant.tick_contact_forces()
+    np.testing.assert_allclose(fl * DT, li, rtol=1e-12)
+    np.testing.assert_allclose(fr * DT, ri, rtol=1e-12)
 
 
 def test_body_poses_are_batched(stood):

@@ -265,6 +265,7 @@ class FullBodyPlant:
         self._sole_index = {self._left_geom: 0, self._right_geom: 1}
         self._f6 = np.zeros(6)
         self._cfrc_sum = np.zeros((model.nbody, 6))
+        self._sub_steps = 0
         self._sole_bodies = model.geom_bodyid[[self._left_geom, self._right_geom]]
         self._act_q = model.jnt_qposadr[model.actuator_trnid[:, 0]]
         free = int(np.nonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0][0])
@@ -404,6 +405,14 @@ class FullBodyPlant:
         period it is the mean contact force of the tick.
         """
         left, right = self.timestep * self._cfrc_sum[self._sole_bodies, 3:]
+        return left, right
+
+    def tick_contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mean contact force on the (left, right) sole over the last control tick [N], world.
+
+        :meth:`contact_impulse` divided by the tick's duration.
+        """
+        left, right = self._cfrc_sum[self._sole_bodies, 3:] / max(self._sub_steps, 1)
         return left, right
 
     def terrain_contacts(self) -> list[str]:
@@ -560,6 +569,7 @@ class FullBodyPlant:
         h = model.opt.timestep
         cfrc = self._cfrc_sum
         cfrc[:] = 0.0
+        self._sub_steps = n_sub
         t0 = float(data.time)
         t_end = t0 + n_sub * h  # data.time restarts when MuJoCo resets the state
         # a push acts on a sub-step whose midpoint lies in its window (_push_force)

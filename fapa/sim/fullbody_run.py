@@ -229,15 +229,15 @@ class FullBodyRunPlant:
 
     def annotate(self) -> dict[str, Any]:
         left, right = self.plant.sole_poses()
-        cl, cr = self.plant.contact_forces()
+        fl, fr = self.plant.tick_contact_forces()
         pos, quat_wxyz = self.plant.body_poses()
         idx = self._mesh_bodies
         return {
             "sole_measured": (
-                SoleFrame("left", left.position, left.yaw, cl.normal > 1.0),
-                SoleFrame("right", right.position, right.yaw, cr.normal > 1.0),
+                SoleFrame("left", left.position, left.yaw, float(fl[2]) > 1.0),
+                SoleFrame("right", right.position, right.yaw, float(fr[2]) > 1.0),
             ),
-            "contact_forces": {"left": cl.force, "right": cr.force},
+            "contact_forces": {"left": fl, "right": fr},
             "tracking_error": dict(self._errors),
             "body_positions": pos[idx],
             "body_quaternions": quat_wxyz[idx][:, [1, 2, 3, 0]],
