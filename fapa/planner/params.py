@@ -41,6 +41,14 @@ class PlannerParams:
         final_stand: final standing phase [s].
         margin: every footstep centre lies at least this far inside its
             reduced patch [m].
+        riser_clearance: the sole rectangle grown by this keeps off terrain
+            higher than its patch, at the footstep's yaw [m]: the swing filter
+            of the full-body plant holds the swing sole back while its
+            footprint, grown by 15 mm, reaches higher terrain. The patches are
+            reduced by the foot radius (0.124 m for a 0.21 m × 0.13 m Talos
+            sole), which a sole parallel to a riser clears by 19 mm but one
+            turned by 0.2 rad by only 8 mm: edges that border a riser up move
+            in by what the turned sole needs.
         comfort: footsteps closer than this to a reduced patch's edge pay an
             edge cost [m].
         goal_tolerance: largest distance of the final feet's midpoint from
@@ -59,6 +67,16 @@ class PlannerParams:
         w_height: cost per metre of height change [1/m].
         w_nominal: cost per metre of departure from the nominal step [1/m].
         w_yaw: cost per radian of yaw change [1/rad].
+        w_heading: cost per radian of a footstep's yaw away from the heading
+            the search aims for (the target's direction, or its yaw within two
+            steps of it) [1/rad]; without it, a foot turned to the side reaches
+            farther along a straight walk through the corner of region (12),
+            and a plan may zigzag its yaw to take fewer steps.
+        max_turn: largest yaw change between consecutive footsteps the planner
+            plans, within the robot's bounds (which FAPA keeps to) [rad].
+        turn_fraction: besides no yaw change and the change toward the heading,
+            the search tries ± this fraction of the largest yaw change [-]; 0
+            turns the feet only toward the heading (they still step sideways).
         w_edge: cost of a footstep on the edge of its reduced patch (falls
             linearly to 0 at ``comfort``).
     """
@@ -71,6 +89,7 @@ class PlannerParams:
     t_init: float = 1.0
     final_stand: float = 1.0
     margin: float = 0.001
+    riser_clearance: float = 0.019
     comfort: float = 0.04
     goal_tolerance: float = 0.1
     yaw_tolerance: float = 0.1
@@ -85,4 +104,7 @@ class PlannerParams:
     w_height: float = 4.0
     w_nominal: float = 1.5
     w_yaw: float = 1.0
+    w_heading: float = 0.0
+    max_turn: float = math.inf
+    turn_fraction: float = 0.5
     w_edge: float = 0.3

@@ -10,12 +10,13 @@ counter-clockwise vertices [m].
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from fapa.plan import Footstep, rotation
 from fapa.robot import RobotParams
-from fapa.world import Patch
+from fapa.world import Z_TOL, Block, Patch, World
 
 _EPS = 1e-12
 
@@ -84,11 +85,60 @@ def nearest_points(vertices: np.ndarray, targets: np.ndarray) -> tuple[np.ndarra
     return nearest, np.where(inside, 0.0, dist[rows, k])
 
 
-def shrunk_patch(patch: Patch, margin: float) -> np.ndarray:
-    """The patch's vertices after moving every edge inward by margin [m] (maybe empty)."""
+def shrunk_patch(patch: Patch, margin: float | np.ndarray) -> np.ndarray:
+    """The patch's vertices after moving every edge inward by margin [m] (maybe empty).
+
+    ``margin`` is one value for every edge or one per edge (V,), as the rows of ``patch.A``.
+    """
     big = np.max(np.abs(patch.vertices)) + 10.0
     box = np.array([[-big, -big], [big, -big], [big, big], [-big, big]])
     return clip(box, patch.A, patch.b - margin)
+
+
+def terrain_heights(blocks: Sequence[Block], points: np.ndarray) -> np.ndarray:
+    """Top height of the highest block under each point (N, 2) [m]; −inf off the terrain."""
+    out = np.full(len(points), -np.inf)
+    for blk in blocks:
+        c, s = math.cos(blk.yaw), math.sin(blk.yaw)
+        d = points - [blk.x, blk.y]
+        u, v = d @ [c, s], d @ [-s, c]
+        on = (np.abs(u) <= 0.5 * blk.lx) & (np.abs(v) <= 0.5 * blk.ly)
+        out[on] = np.maximum(out[on], float(blk.z))
+    return out
+
+
+def riser_edges(patch: Patch, world: World, probe: float = 0.005, samples: int = 5) -> np.ndarray:
+    """Which edges of a patch border terrain higher than the patch (V,) booleans.
+
+    A patch's straight edges lie the foot radius inside its visible region; an
+    edge borders a riser up when a point ``probe`` [m] beyond the visible
+    region's boundary, at any of ``samples`` points along the edge, is on a
+    higher block (edges inside a height level or at a drop do not).
+    """
+    verts = patch.vertices
+    ends = np.roll(verts, -1, axis=0)
+    u = (np.arange(samples) + 0.5) / samples
+    along = verts[:, None, :] + u[None, :, None] * (ends - verts)[:, None, :]
+    out = along + (world.foot_radius + probe) * patch.A[:, None, :]
+    z = terrain_heights(world.blocks, out.reshape(-1, 2)).reshape(len(verts), samples)
+    return np.any(z > patch.z + Z_TOL, axis=1)
+
+
+def riser_offsets(
+    normals: np.ndarray, theta: float, half_size: tuple[float, float], reach: float
+) -> np.ndarray:
+    """How much farther in than the foot radius each riser edge must move at yaw θ [m].
+
+    A sole rectangle of half sizes ``half_size`` (length, width) [m] at yaw θ
+    reaches ``a |n·u| + b |n·v|`` toward an edge of outward normal n (u, v its
+    axes); it must keep ``reach`` [m] of a patch's edge, which lies the foot
+    radius in from the riser: (R,) offsets ``max(0, extent − reach)`` for
+    normals (R, 2), ``reach`` being the foot radius less the clearance.
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    a, b = half_size
+    extent = a * np.abs(normals @ [c, s]) + b * np.abs(normals @ [-s, c])
+    return np.maximum(extent - reach, 0.0)
 
 
 def kinematic_halfplanes(

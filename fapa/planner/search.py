@@ -46,7 +46,15 @@ from shapely.geometry import Polygon
 from fapa.errors import NoPlanError, PlanError
 from fapa.plan import Footstep, Plan, Side, rotation, validate_plan
 from fapa.planner.params import PlannerParams, Pose
-from fapa.planner.regions import clip, kinematic_halfplanes, nearest_points, reach, shrunk_patch
+from fapa.planner.regions import (
+    clip,
+    kinematic_halfplanes,
+    nearest_points,
+    reach,
+    riser_edges,
+    riser_offsets,
+    shrunk_patch,
+)
 from fapa.robot import RobotParams
 from fapa.world import World
 
@@ -123,6 +131,13 @@ class FootstepPlanner:
         self.world, self.robot, self.params = world, robot, params
         self.reach = reach(robot)
         self._shrunk = [shrunk_patch(p, params.margin) for p in world.patches]
+        risers = [riser_edges(p, world) for p in world.patches]
+        self._risers = [
+            (p.A[r], p.b[r] - params.margin) for p, r in zip(world.patches, risers, strict=True)
+        ]
+        self._half_sole = (0.5 * robot.foot_length, 0.5 * robot.foot_width)
+        self._riser_reach = world.foot_radius - params.riser_clearance
+        self._cut: dict[tuple[int, float], tuple[np.ndarray, np.ndarray] | None] = {}
         self._centroids = [p.centroid for p in world.patches]
         self._radii = [
             float(np.max(np.hypot(*(p.vertices - c).T)))
@@ -134,8 +149,22 @@ class FootstepPlanner:
         ymin = float(np.min(robot.kinematic_region[:, 1]))
         ymax = float(np.max(robot.kinematic_region[:, 1]))
         self._width = min(max(params.step_width, ymin + 1e-3), ymax - 1e-3)
-        # Half the yaw bounds and none; the step toward the target's yaw is added per node.
-        self._yaws = (0.5 * b.dtheta_min, 0.0, 0.5 * b.dtheta_max)
+        # The yaw changes planned: within the bounds and max_turn; none and turn_fraction of
+        # those are tried, and the change toward the target's heading is added per node.
+        self._turn = (max(b.dtheta_min, -params.max_turn), min(b.dtheta_max, params.max_turn))
+        f = params.turn_fraction
+        self._yaws = tuple(sorted({f * self._turn[0], 0.0, f * self._turn[1]}))
+
+    def _riser_cut(self, j: int, theta: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Half-planes of patch j that keep a sole at yaw θ clear of its risers up (None: none)."""
+        A, b = self._risers[j]
+        if not len(A):
+            return None
+        key = (j, round(theta, 4))
+        if key not in self._cut:
+            off = riser_offsets(A, theta, self._half_sole, self._riser_reach)
+            self._cut[key] = (A, b - off) if np.any(off > 0.0) else None
+        return self._cut[key]
 
     def _patch_graph(self) -> list[tuple[int, ...]]:
         """For each patch, itself and the patches one step can reach (height and distance)."""
@@ -363,23 +392,22 @@ class FootstepPlanner:
         c = self._centre(f)
         return target.pose.distance(float(c[0]), float(c[1]))
 
-    def _target_yaw(self, f: _Node, target: _Target) -> float:
-        """Yaw change toward the target's direction, or its yaw within two steps of it [rad]."""
-        b = self.robot.bounds
+    def _heading(self, f: _Node, target: _Target) -> float:
+        """The yaw to head for: the target's direction, or its yaw within two steps of it [rad]."""
         c = self._centre(f)
         t = target.pose
         if t.distance(float(c[0]), float(c[1])) < 2.0 * self._forward:
-            want = target.yaw
-        else:
-            want = math.atan2(t.y - c[1], t.x - c[0])
-        return min(max(_wrap(want - f.theta), b.dtheta_min), b.dtheta_max)
+            return target.yaw
+        return math.atan2(t.y - c[1], t.x - c[0])
 
     def _successors(self, node: _Node, target: _Target) -> list[_Successors]:
         """Lattice targets snapped into (kinematic region ∩ shrunk patch), with their heuristic."""
         p, s = self.params, node
         side = _other(s.side)
         rot = rotation(s.theta)
-        dyaw = self._target_yaw(s, target)
+        want = self._heading(s, target)
+        lo, hi = self._turn
+        dyaw = min(max(_wrap(want - s.theta), lo), hi)
         yaws = sorted({*self._yaws, dyaw})
         goal_foot = np.array([target.pose.x, target.pose.y]) + rotation(s.theta + dyaw) @ np.array(
             [0.0, 0.5 * _lateral(side) * self._width]
@@ -392,30 +420,51 @@ class FootstepPlanner:
         for j in self._neighbours[node.patch]:
             if np.hypot(*(self._centroids[j] - here)) - self._radii[j] > self.reach:
                 continue
+            patch = self.world.patches[j]
             q_poly = clip(self._shrunk[j], A, b)
             if not len(q_poly):
                 continue
-            q, dist = nearest_points(q_poly, targets)
-            q = q[dist <= p.snap]
-            if not len(q):
-                continue
-            _, first = np.unique(np.round(q, 6), axis=0, return_index=True)
-            q = q[np.sort(first)]  # distinct points, unrounded: rounding could cross an edge
-            patch = self.world.patches[j]
-            edge = np.min(patch.b[None, :] - q @ patch.A.T, axis=1)
-            local = (q - here) @ rot
-            base = (
-                node.g
-                + p.w_step
-                + p.w_height * abs(patch.z - s.z)
-                + p.w_nominal * np.linalg.norm(local - nominal, axis=1)
-                + p.w_edge * np.clip(1.0 - edge / p.comfort, 0.0, 1.0)
-            )
+            snaps: dict[int, np.ndarray | None] = {}  # per distinct cut (None: uncut)
             for dy in yaws:
                 theta = s.theta + dy
-                h = self._heuristics(q, theta, side, target)
-                out.append((j, patch.z, theta, side, q, base + p.w_yaw * abs(dy), h))
+                cut = self._riser_cut(j, theta)
+                if id(cut) not in snaps:
+                    snaps[id(cut)] = self._snapped(q_poly, cut, targets)
+                q = snaps[id(cut)]
+                if q is None:
+                    continue
+                edge = np.min(patch.b[None, :] - q @ patch.A.T, axis=1)
+                local = (q - here) @ rot
+                g = (
+                    node.g
+                    + p.w_step
+                    + p.w_height * abs(patch.z - s.z)
+                    + p.w_nominal * np.linalg.norm(local - nominal, axis=1)
+                    + p.w_edge * np.clip(1.0 - edge / p.comfort, 0.0, 1.0)
+                    + p.w_yaw * abs(dy)
+                    + p.w_heading * abs(_wrap(theta - want))
+                )
+                out.append(
+                    (j, patch.z, theta, side, q, g, self._heuristics(q, theta, side, target))
+                )
         return out
+
+    def _snapped(
+        self,
+        region: np.ndarray,
+        cut: tuple[np.ndarray, np.ndarray] | None,
+        targets: np.ndarray,
+    ) -> np.ndarray | None:
+        """The distinct points of ``region`` (within ``cut``) nearest the targets, within snap."""
+        q_poly = region if cut is None else clip(region, *cut)
+        if not len(q_poly):
+            return None
+        q, dist = nearest_points(q_poly, targets)
+        q = q[dist <= self.params.snap]
+        if not len(q):
+            return None
+        _, first = np.unique(np.round(q, 6), axis=0, return_index=True)
+        return q[np.sort(first)]  # distinct points, unrounded: rounding could cross an edge
 
     def _heuristics(self, q: np.ndarray, theta: float, side: Side, target: _Target) -> np.ndarray:
         """Steps still needed from footsteps at q (N, 2) with one yaw and side.
@@ -427,7 +476,7 @@ class FootstepPlanner:
         d = np.hypot(*(q + off - [target.pose.x, target.pose.y]).T)
         steps = d / self._forward
         if target.strict:
-            yaw = abs(_wrap(target.yaw - theta)) / self.robot.bounds.dtheta_max
+            yaw = abs(_wrap(target.yaw - theta)) / self._turn[1]
             steps = np.maximum(steps, yaw)
         return self.params.w_step * steps
 
@@ -449,6 +498,9 @@ class FootstepPlanner:
             if not b.dz_min <= patch.z - s.z <= b.dz_max:
                 continue
             q_poly = clip(self._shrunk[j], A, bk)
+            cut = self._riser_cut(j, s.theta)
+            if cut is not None and len(q_poly):
+                q_poly = clip(q_poly, *cut)
             if not len(q_poly):
                 continue
             q, dist = nearest_points(q_poly, want[None, :])

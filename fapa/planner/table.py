@@ -31,6 +31,8 @@ from fapa.world import World
 _POSE_FIELDS = ("start", "goal", "via")
 _PARAM_FIELDS = {f.name: f for f in fields(PlannerParams)}
 _INT_FIELDS = {"max_expansions"}
+_ZERO_FIELDS = {"margin", "riser_clearance", "turn_fraction"}
+"""Fields that may be 0 besides the weights."""
 
 
 def planner_fields() -> set[str]:
@@ -128,7 +130,7 @@ def _value(name: str, value: Any, where: str) -> Any:
         if int(value) != value or value < 1:
             raise SceneError(f"{where}: expected a positive integer, got {value!r}")
         return int(value)
-    if value < 0.0 or (value == 0.0 and name not in {"margin"} and not name.startswith("w_")):
+    if value < 0.0 or (value == 0.0 and name not in _ZERO_FIELDS and not name.startswith("w_")):
         raise SceneError(f"{where}: expected a positive number, got {value!r}")
     return float(value)
 
