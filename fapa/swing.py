@@ -8,11 +8,8 @@ target moved by FAPA during the swing bends the path without a jump. The
 height follows a smooth bump whose apex is ``swing_height`` above the higher
 end point. When the swing goes up, the sole first rises for a ``lift``
 fraction of the single support (default :data:`LIFT_FRACTION`, a robot's
-``[gait] swing_lift``), and on until it is :data:`LIFT_CLEARANCE` above the
-higher footstep, then moves: lifting off close to the riser of a higher
-footstep, the toe would otherwise strike it (and the terrain clearance of the
-full-body plant holds the sole back until it is above the riser, so that it
-lands short). When it goes down, it mirrors
+``[gait] swing_lift``), then moves: lifting off close to the riser of a higher
+footstep, the toe would otherwise strike it. When it goes down, it mirrors
 that: the horizontal motion ends that fraction before touchdown and the sole
 then descends, so the heel clears the edge it steps down from. With ``lift``
 0 the sole moves at once and the terrain clearance of the full-body plant
@@ -21,7 +18,6 @@ then descends, so the heel clears the edge it steps down from. With ``lift``
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,10 +26,6 @@ from fapa.plan import Plan
 
 LIFT_FRACTION = 0.25
 """Fraction of a height-changing swing spent rising before moving horizontally [-]."""
-
-LIFT_CLEARANCE = 0.01
-"""Height above the higher footstep an upward swing reaches before it moves horizontally [m]
-(twice the 5 mm the full-body plant's terrain clearance asks of a sole over a riser)."""
 
 
 @dataclass(frozen=True)
@@ -112,31 +104,6 @@ def vertical_profile(
     return z, vz, az
 
 
-@functools.lru_cache(maxsize=256)
-def lift_phase(z0: float, z1: float, height: float, lift: float) -> float:
-    """Phase s at which an upward swing starts moving horizontally [-].
-
-    ``lift``, or later: the first s at which the sole is :data:`LIFT_CLEARANCE`
-    (at most ``height``) above the higher end z1. The height rises
-    monotonically on [0, 0.5] and is ``height`` above z1 at s = 0.5, so the
-    phase is found by bisection there. A level or downward swing, or ``lift``
-    0, moves at once (returns ``lift``).
-    """
-    if z1 <= z0 + 1e-6 or lift <= 0.0:
-        return lift
-    want = z1 + min(LIFT_CLEARANCE, height)
-    lo, hi = lift, 0.5
-    if vertical_profile(z0, z1, height, lo, 1.0)[0] >= want:
-        return lift
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if vertical_profile(z0, z1, height, mid, 1.0)[0] >= want:
-            hi = mid
-        else:
-            lo = mid
-    return hi
-
-
 def swing_step(
     current: SwingState,
     lift_off_z: float,
@@ -160,14 +127,12 @@ def swing_step(
         duration: single support duration T_ss [s].
         dt: tick [s].
         lift: fraction of a height-changing swing spent rising (going up) or
-            descending (going down) without moving horizontally [-]; going up,
-            the sole rises on until :func:`lift_phase`.
+            descending (going down) without moving horizontally [-].
     """
     remaining = duration - elapsed
     s = (elapsed + dt) / max(duration, 1e-9)
     z, vz, accz = vertical_profile(lift_off_z, float(target[2]), height, s, duration)
-    up = float(target[2]) > lift_off_z + 1e-6
-    if up and s <= lift_phase(lift_off_z, float(target[2]), height, lift):
+    if float(target[2]) > lift_off_z + 1e-6 and s <= lift:
         return SwingState(
             position=np.array([current.position[0], current.position[1], z]),
             velocity=np.array([0.0, 0.0, vz]),

@@ -6,9 +6,13 @@ far end; the whole world is then turned by a heading drawn in [-yaw, yaw].
 The seed draws everything that varies (heading, each stair's rise and depth,
 each cell's height, each stone's offset); the parameters set the nominal
 values and ranges. The defaults are walkable by a Talos-sized robot (foot
-radius 0.124 m, steps up to 0.25 m forward and 0.10 m up or down): every step
-between two patches crosses at least twice the foot radius, so treads, cells
-and stones are at least 0.35 m deep.
+radius 0.124 m, steps up to 0.25 m forward and 0.10 m up or down, 0.16 m to
+0.35 m apart, 0.2 m nominal): every step between two patches crosses at least
+twice the foot radius, so treads, cells and stones are at least 0.35 m deep.
+Stepping stones ask for feet at least twice the foot radius plus the rows'
+``spread`` apart (each sole centre a foot radius inside its stone's inner
+edge): the rows touch by default (0.25 m for Talos instead of 0.30 m with a
+0.05 m spread, which made its stance sway and twist on the stones).
 
 :func:`write_scene` writes the scene file (blocks and a ``planner`` goal)
 atomically: a temporary file in the same folder, then :func:`os.replace`.
@@ -289,7 +293,7 @@ class SteppingStones(_Kind):
         "count": (6, "stones per row"),
         "size": (0.4, "side of a stone [m]"),
         "gap": (0.1, "gap between consecutive stones of a row [m]"),
-        "spread": (0.05, "lateral gap between the two rows [m]"),
+        "spread": (0.0, "lateral gap between the two rows (before jitter) [m]"),
         "jitter": (0.02, "each stone is displaced by up to this in x and y [m]"),
         "rise": (0.03, "each stone's height is drawn in [-rise, rise] [m]"),
         **_ENDS,

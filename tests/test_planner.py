@@ -8,11 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shapely.geometry import Polygon
 
 from fapa.cli import main
 from fapa.errors import NoPlanError, PlanError, SceneError
-from fapa.plan import Plan, kinematic_margin, validate_plan, walk_plan
+from fapa.plan import Plan, kinematic_margin, rotation, validate_plan, walk_plan
 from fapa.planner import FootstepPlanner, PlannerParams, Pose, plan_footsteps
+from fapa.planner.regions import riser_edges
 from fapa.robot import RobotParams, load_robot
 from fapa.scene import Scene, available_scenes, load_scene
 from fapa.world import Block, World, build_world
@@ -315,3 +317,45 @@ def test_a_robots_planner_table_is_checked():
     bad = replace(talos, extra={**talos.extra, "planner": {"w_yow": 3.0}})
     with pytest.raises(SceneError, match=r"robot.toml \[planner\]: unknown field.*w_yaw"):
         load_scene("world:stairs-up:0").build(bad)
+
+
+def test_the_patch_edge_toward_a_higher_block_is_a_riser_and_the_drop_is_not() -> None:
+    robot = load_robot("talos")
+    world = _world([Block(0.0, 0.0, 1.0, 1.0, 0.0), Block(1.0, 0.0, 1.0, 1.0, 0.05)], robot)
+    low, high = (world.patch_at(p) for p in ((0.0, 0.0), (1.0, 0.0)))
+    assert low is not None and high is not None
+    low_risers, high_risers = riser_edges(low, world), riser_edges(high, world)
+    # the low patch's riser edge faces +x (toward the higher block); the high one has none
+    assert low_risers.sum() == 1
+    np.testing.assert_allclose(low.A[low_risers][0], [1.0, 0.0], atol=1e-9)
+    assert not high_risers.any()
+
+
+@pytest.mark.parametrize("kind", ["stairs-up", "stairs-down", "up-down", "turning-stairs"])
+def test_soles_keep_the_riser_clearance_from_higher_terrain_at_their_yaw(kind: str) -> None:
+    """Property over seeds: each planned sole rectangle stays riser_clearance off higher blocks."""
+    robot = load_robot("talos")
+    params = PlannerParams()
+    half = np.array([0.5 * robot.foot_length, 0.5 * robot.foot_width])
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * half
+    for seed in range(3):
+        g = generate(kind, seed)
+        world = _world(g.blocks, robot)
+        plan = plan_footsteps(world, robot, Pose(*g.start), Pose(*g.goal), params=params)
+        for j, f in enumerate(plan.steps):
+            sole = Polygon(corners @ rotation(f.theta).T + [f.x, f.y])
+            higher = [Polygon(b.corners()) for b in world.blocks if b.z > f.z + 1e-3]
+            gap = min((sole.distance(h) for h in higher), default=math.inf)
+            assert gap >= params.riser_clearance - 1e-4, (kind, seed, j, gap)
+
+
+def test_the_turn_per_footstep_keeps_to_max_turn() -> None:
+    robot = load_robot("template")
+    g = generate("turning-stairs", 1)
+    world = _world(g.blocks, robot)
+    params = PlannerParams(max_turn=0.1)
+    plan = plan_footsteps(world, robot, Pose(*g.start), Pose(*g.goal), params=params)
+    turns = np.abs(np.diff([f.theta for f in plan.steps]))
+    assert turns.max() <= 0.1 + 1e-9
+    free = plan_footsteps(world, robot, Pose(*g.start), Pose(*g.goal))
+    assert np.abs(np.diff([f.theta for f in free.steps])).max() > 0.1

@@ -30,7 +30,8 @@ from pathlib import Path
 from fapa import atomic
 from fapa.errors import FapaError, NoPlanError, PlanError
 from fapa.plan import Plan, validate_plan
-from fapa.planner import FootstepPlanner, PlannerParams, Pose
+from fapa.planner import FootstepPlanner, Pose
+from fapa.planner.table import robot_params
 from fapa.robot import RobotParams, load_robot
 from fapa.run import RunConfig, run
 from fapa.scene import available_scenes, load_scene
@@ -76,7 +77,7 @@ def _plan(world: World, robot: RobotParams, start: Pose, goal: Pose, row: Row) -
     row.total += 1
     t0 = time.perf_counter()
     try:
-        plan = FootstepPlanner(world, robot, PlannerParams()).plan(start, goal)
+        plan = FootstepPlanner(world, robot, robot_params(robot)).plan(start, goal)
     except NoPlanError as exc:
         row.times.append(time.perf_counter() - t0)
         reason = str(exc).split(":")[1].strip()[:60]
@@ -173,6 +174,8 @@ def main() -> None:
         "",
         "Planning time: planner build (patch graph, lattice) + search, wall clock;",
         "the world's patches (fapa.world.build_world) are built before and not counted.",
+        "Each robot plans with its own planner parameters (robots/NAME/robot.toml [planner]),",
+        "as its runs do.",
         "",
     ]
     planned: dict[str, dict[str, list[int]]] = {}

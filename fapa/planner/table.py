@@ -62,6 +62,15 @@ def replanner_from_table(
     return Replanner(planner, goal, via, params if params is not None else ReplanParams())
 
 
+def robot_params(robot: RobotParams) -> PlannerParams:
+    """The planner parameters of a robot: the defaults with its ``[planner]`` table set.
+
+    Raises:
+        SceneError: an unknown or malformed field of the robot's table.
+    """
+    return _params(PlannerParams(), _robot_planner(robot), f"robots/{robot.name}/robot.toml")
+
+
 def _parse(
     table: dict[str, Any], where: str, world: World, robot: RobotParams
 ) -> tuple[FootstepPlanner, Pose, Pose, list[Pose]]:
@@ -79,8 +88,7 @@ def _parse(
     if not isinstance(raw_via, list):
         raise SceneError(f"{where}.via: expected a list of [x, y] or [x, y, theta] points")
     via = [_pose(v, f"{where}.via[{i}]") for i, v in enumerate(raw_via)]
-    params = _params(PlannerParams(), _robot_planner(robot), f"robots/{robot.name}/robot.toml")
-    params = _params(params, table, where)
+    params = _params(robot_params(robot), table, where)
     return FootstepPlanner(world, robot, params), start, goal, via
 
 
