@@ -41,14 +41,17 @@ class PlannerParams:
         final_stand: final standing phase [s].
         margin: every footstep centre lies at least this far inside its
             reduced patch [m].
-        riser_clearance: the sole rectangle grown by this keeps off terrain
-            higher than its patch, at the footstep's yaw [m]: the swing filter
-            of the full-body plant holds the swing sole back while its
-            footprint, grown by 15 mm, reaches higher terrain. The patches are
-            reduced by the foot radius (0.124 m for a 0.21 m × 0.13 m Talos
-            sole), which a sole parallel to a riser clears by 19 mm but one
-            turned by 0.2 rad by only 8 mm: edges that border a riser up move
-            in by what the turned sole needs.
+        riser_clearance: the sole rectangle, at the footstep's yaw, keeps at
+            least this distance from terrain higher than its patch [m]. The
+            swing filter of the full-body plant holds the swing sole back
+            while its footprint grown by 15 mm reaches higher terrain, and a
+            held sole lands short. The patches are reduced by the foot radius
+            (0.124 m for a 0.21 m × 0.13 m Talos sole), which a sole parallel
+            to a riser clears by 19 mm but one turned by 0.2 rad by 8 mm:
+            edges that border a riser up move in by what the sole at its yaw
+            needs (nothing when parallel, so Talos' 0.25 m step still crosses
+            a riser between two footsteps at the patch edges). 19 mm leaves 4
+            mm of tracking error to the filter's 15 mm.
         comfort: footsteps closer than this to a reduced patch's edge pay an
             edge cost [m].
         goal_tolerance: largest distance of the final feet's midpoint from

@@ -11,9 +11,13 @@ half the yaw bounds either way and the change toward the target's direction,
 or its yaw when near) each *snapped* to its nearest point of Q: every successor
 satisfies (12) and lies on its patch by construction, and a footstep that must
 sit on the very edge of a tread (Talos' stairs leave 3 mm) is found without a
-fine lattice. Timings are the nominal ones, which must lie within (13). The
+fine lattice. A patch edge that borders a riser up moves in further by what
+the sole rectangle at the successor's yaw needs to keep ``riser_clearance``
+from the riser (its toe or heel would otherwise catch the riser on the next
+swing). Timings are the nominal ones, which must lie within (13). The
 cost of a footstep is w_step plus terms for the height change, the departure
-from the nominal step, the yaw change and the closeness to a patch edge; the
+from the nominal step, the yaw change, the yaw away from the heading aimed
+for and the closeness to a patch edge; the
 heuristic is the number of maximal steps to the goal (distance and yaw),
 inflated by ε (weighted A*: the plan costs at most ε times the optimum). The
 closed set is a lattice of cells (``resolution``, ``yaw_resolution``).
