@@ -15,6 +15,7 @@ from fapa.errors import NoPlanError, PlanError, SceneError
 from fapa.plan import Plan, kinematic_margin, rotation, validate_plan, walk_plan
 from fapa.planner import FootstepPlanner, PlannerParams, Pose, plan_footsteps
 from fapa.planner.regions import riser_edges
+from fapa.planner.table import robot_params
 from fapa.robot import RobotParams, load_robot
 from fapa.scene import Scene, available_scenes, load_scene
 from fapa.world import Block, World, build_world
@@ -359,3 +360,19 @@ def test_the_turn_per_footstep_keeps_to_max_turn() -> None:
     assert turns.max() <= 0.1 + 1e-9
     free = plan_footsteps(world, robot, Pose(*g.start), Pose(*g.goal))
     assert np.abs(np.diff([f.theta for f in free.steps])).max() > 0.1
+
+
+def test_the_heading_cost_keeps_the_feet_closer_to_the_heading() -> None:
+    """On a straight staircase, Talos' w_heading keeps the yaws nearer the walk's heading."""
+    robot = load_robot("talos")
+    g = generate("stairs-up", 1)
+    world = _world(g.blocks, robot)
+    params = robot_params(robot)
+    assert params.w_heading > 0.0
+
+    def off_heading(p: PlannerParams) -> float:
+        plan = plan_footsteps(world, robot, Pose(*g.start), Pose(*g.goal), params=p)
+        return max(abs(f.theta - g.start[2]) for f in plan.steps)
+
+    free = off_heading(replace(params, w_heading=0.0, max_turn=math.inf))
+    assert off_heading(params) < free
