@@ -31,6 +31,8 @@ from fapa.world import World
 _POSE_FIELDS = ("start", "goal", "via")
 _PARAM_FIELDS = {f.name: f for f in fields(PlannerParams)}
 _INT_FIELDS = {"max_expansions"}
+_ZERO_FIELDS = {"margin", "riser_clearance", "turn_fraction"}
+"""Fields that may be 0 besides the weights."""
 
 
 def planner_fields() -> set[str]:
@@ -60,6 +62,15 @@ def replanner_from_table(
     return Replanner(planner, goal, via, params if params is not None else ReplanParams())
 
 
+def robot_params(robot: RobotParams) -> PlannerParams:
+    """The planner parameters of a robot: the defaults with its ``[planner]`` table set.
+
+    Raises:
+        SceneError: an unknown or malformed field of the robot's table.
+    """
+    return _params(PlannerParams(), _robot_planner(robot), f"robots/{robot.name}/robot.toml")
+
+
 def _parse(
     table: dict[str, Any], where: str, world: World, robot: RobotParams
 ) -> tuple[FootstepPlanner, Pose, Pose, list[Pose]]:
@@ -77,8 +88,7 @@ def _parse(
     if not isinstance(raw_via, list):
         raise SceneError(f"{where}.via: expected a list of [x, y] or [x, y, theta] points")
     via = [_pose(v, f"{where}.via[{i}]") for i, v in enumerate(raw_via)]
-    params = _params(PlannerParams(), _robot_planner(robot), f"robots/{robot.name}/robot.toml")
-    params = _params(params, table, where)
+    params = _params(robot_params(robot), table, where)
     return FootstepPlanner(world, robot, params), start, goal, via
 
 
@@ -128,7 +138,7 @@ def _value(name: str, value: Any, where: str) -> Any:
         if int(value) != value or value < 1:
             raise SceneError(f"{where}: expected a positive integer, got {value!r}")
         return int(value)
-    if value < 0.0 or (value == 0.0 and name not in {"margin"} and not name.startswith("w_")):
+    if value < 0.0 or (value == 0.0 and name not in _ZERO_FIELDS and not name.startswith("w_")):
         raise SceneError(f"{where}: expected a positive number, got {value!r}")
     return float(value)
 
