@@ -8,6 +8,13 @@ with the load split w_i (:meth:`InverseDynamics.load_split`; in single
 support the stance wrench is then unique), and the joints get
 τ = τ_id,joints − Σ J_i,jointsᵀ F_i. The servos then only correct what the
 model does not predict, instead of holding the load through their deflection.
+
+q̇* jumps where a reference does (a swing sole held back by the terrain
+clearance, a sole switching between stance and swing); its difference
+quotient then asks in one tick for a reaction the servos, which follow q̇*
+within a few tens of ms, never produce. With a ``smoothing`` time constant
+τ_a > 0 the acceleration is low-passed first, a ← a + dt / (τ_a + dt) (a* − a);
+0 (the default) uses the difference quotient as it is.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from fapa.errors import InputError
 from fapa.kinematics import PinocchioCentroidal, WholeBodyReference
 
 
@@ -26,11 +34,26 @@ class InverseDynamics:
         model: the robot's MuJoCo model (actuator order, joint armature).
         pinocchio: the robot's Pinocchio model and state map.
         sole_bodies: names of the (left, right) sole links.
+        smoothing: time constant τ_a of the low-pass on the desired acceleration [s]
+            (0: none).
+
+    Raises:
+        InputError: a negative or non-finite ``smoothing``.
     """
 
     def __init__(
-        self, model: mujoco.MjModel, pinocchio: PinocchioCentroidal, sole_bodies: tuple[str, str]
+        self,
+        model: mujoco.MjModel,
+        pinocchio: PinocchioCentroidal,
+        sole_bodies: tuple[str, str],
+        smoothing: float = 0.0,
     ) -> None:
+        if not 0.0 <= smoothing < float("inf"):
+            raise InputError(
+                f"feed-forward smoothing must be a finite time >= 0 [s], got {smoothing}"
+            )
+        self.smoothing = smoothing
+        self._accel: np.ndarray | None = None
         self.pinocchio = pinocchio
         pm = pinocchio.model
         # the rotor inertia MuJoCo adds to the actuated joints
@@ -80,6 +103,10 @@ class InverseDynamics:
         q, v = self.pinocchio.to_pinocchio(qpos, qdot)
         a = np.zeros(pm.nv) if self._v_prev is None else (v - self._v_prev) / dt
         self._v_prev = v
+        if self.smoothing > 0.0:
+            if self._accel is not None:
+                a = self._accel + dt / (self.smoothing + dt) * (a - self._accel)
+            self._accel = a
         tau = pin.rnea(pm, pd, q, v, a)
         pin.computeJointJacobians(pm, pd, q)
         pin.updateFramePlacements(pm, pd)

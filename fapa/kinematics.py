@@ -214,6 +214,9 @@ class WholeBodyGains:
         upper_posture_weight: posture weight of the other joints (arms, head, torso) [1/rad].
         damping: Levenberg-Marquardt damping of the QP [-].
         velocity_scale: fraction of the URDF joint velocity limits allowed [-].
+        feedforward_smoothing: time constant of the low-pass on the desired
+            acceleration of the inverse-dynamics feed-forward [s] (0: none; see
+            :class:`fapa.feedforward.InverseDynamics`).
     """
 
     com: float = 20.0
@@ -231,6 +234,7 @@ class WholeBodyGains:
     upper_posture_weight: float = 1.0
     damping: float = 1e-6
     velocity_scale: float = 1.0
+    feedforward_smoothing: float = 0.0
 
 
 def robot_gains(robot: RobotParams) -> WholeBodyGains:

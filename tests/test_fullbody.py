@@ -450,6 +450,29 @@ def test_the_feedforward_carries_the_load_so_the_leg_servos_barely_deflect(talos
     assert deflections[True] < 0.2 * deflections[False]
 
 
+def test_the_feedforward_acceleration_is_low_passed_when_asked(fresh):
+    from fapa.feedforward import InverseDynamics
+
+    ref, q = _stand_ref(fresh), fresh.estimate.qpos
+    bodies = (fresh.controller.config.left_sole_body, fresh.controller.config.right_sole_body)
+    v = np.zeros(fresh.model.nv)
+    v[fresh._act_v[:12]] = 0.5  # a step in the legs' desired velocity
+
+    def second_tick(smoothing: float, first: np.ndarray) -> np.ndarray:
+        ff = InverseDynamics(fresh.model, fresh.pinocchio, bodies, smoothing)
+        ff.torques(ref, q, first, DT)
+        return ff.torques(ref, q, v, DT).copy()
+
+    steady = second_tick(0.0, v)  # no acceleration
+    raw = second_tick(0.0, np.zeros_like(v)) - steady
+    smooth = second_tick(0.025, np.zeros_like(v)) - steady
+    assert np.abs(raw).max() > 10.0  # the step asks for a large one-tick torque
+    # τ is affine in the acceleration: the low-passed step is dt / (τ_a + dt) of it
+    np.testing.assert_allclose(smooth, DT / (0.025 + DT) * raw, atol=1e-6)
+    with pytest.raises(InputError, match="smoothing"):
+        InverseDynamics(fresh.model, fresh.pinocchio, bodies, -0.01)
+
+
 def test_the_load_split_follows_the_zmp_between_the_soles(fresh):
     ref = _stand_ref(fresh)
     left_zmp = WholeBodyReference(

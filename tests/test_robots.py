@@ -142,6 +142,9 @@ def test_robot_toml_controller_table_sets_the_whole_body_gains(g1):
     gains = robot_gains(g1)
     assert gains.com_weight == g1.extra["controller"]["com_weight"] != WholeBodyGains().com_weight
     assert gains.swing_weight == WholeBodyGains().swing_weight  # not set: the default
+    # G1's feed-forward acceleration is low-passed, Talos' is not (the default)
+    assert gains.feedforward_smoothing == 0.025 != WholeBodyGains().feedforward_smoothing == 0.0
+    assert robot_gains(load_robot("talos")).feedforward_smoothing == 0.0
     bad = replace(g1, extra={**g1.extra, "controller": {"com_wieght": 1.0}})
     with pytest.raises(InputError, match="unknown field.*com_wieght.*com_weight"):
         robot_gains(bad)

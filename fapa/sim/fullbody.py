@@ -237,7 +237,10 @@ class FullBodyPlant:
         self._setup_servo_schedule()
         cfg = self.controller.config
         self.feedforward = InverseDynamics(
-            self.model, self.pinocchio, (cfg.left_sole_body, cfg.right_sole_body)
+            self.model,
+            self.pinocchio,
+            (cfg.left_sole_body, cfg.right_sole_body),
+            self.controller.gains.feedforward_smoothing,
         )
         self._pushes: list[_PushState] = []
         self._warnings_seen = self.data.warning.number.copy()
