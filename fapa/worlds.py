@@ -183,10 +183,16 @@ class _Stairs(_Kind):
 
 
 def _with_defaults(
-    params: dict[str, tuple[float, str]], **defaults: float
+    params: dict[str, tuple[float, str]], **changes: float | tuple[float, str]
 ) -> dict[str, tuple[float, str]]:
-    """``params`` with some defaults changed, their descriptions kept."""
-    return {k: (defaults.get(k, default), doc) for k, (default, doc) in params.items()}
+    """``params`` with some defaults changed (their descriptions kept) and new ones added.
+
+    A change is a default (an existing parameter) or (default, description) (a new one).
+    """
+    out = dict(params)
+    for k, v in changes.items():
+        out[k] = v if isinstance(v, tuple) else (float(v), params[k][1])
+    return out
 
 
 class StairsUp(_Stairs):
@@ -211,10 +217,7 @@ class StairsDown(_Stairs):
 class UpDown(_Stairs):
     name = "up-down"
     description = "stairs up to a platform and down the other side"
-    params: ClassVar[dict[str, tuple[float, str]]] = {
-        **_Stairs.params,
-        "top": (1.0, "length of the top platform [m]"),
-    }
+    params = _with_defaults(_Stairs.params, top=(1.0, "length of the top platform [m]"))
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n = int(p["count"])
@@ -228,10 +231,9 @@ class UpDown(_Stairs):
 class TurningStairs(_Stairs):
     name = "turning-stairs"
     description = "a staircase up that turns by `turn` per stair, left or right (seeded)"
-    params: ClassVar[dict[str, tuple[float, str]]] = {
-        **_with_defaults(_Stairs.params, count=6, depth=0.5),
-        "turn": (0.12, "heading change per stair [rad]"),
-    }
+    params = _with_defaults(
+        _Stairs.params, count=6, depth=0.5, turn=(0.12, "heading change per stair [rad]")
+    )
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n, w, land = int(p["count"]), p["width"], p["landing"]
