@@ -66,8 +66,16 @@ class AdaptationLoop:
     Each run first asks FAPA for a plan with ``robust_margin`` inside the
     feasibility region (9), and only when none exists for the paper's
     ε-margin plan: a plan on the very edge of the region leaves the next
-    ticks no room for the tracking error of a full-body plant, and keeps FAPA
-    running at every tick.
+    ticks no room for the tracking error of a full-body plant.
+
+    Once a run has found only the ε-margin plan, the margin trigger holds
+    until the next scheduled tick while the margin of the current plan stays
+    ≥ 0: that plan is then feasible at this tick (eq. (9) is exact, the
+    margin is the IS-MPC problem's own), and the run it would start would
+    fail its robust search again and return the same assignment at nearly the
+    same cost. A margin below 0 (a new push, the drift of a full-body plant)
+    starts a run at once as before; the scheduled runs retry the robust
+    margin.
 
     Each run has a wall-time ``budget``: the robust search gets until
     ``robust_share`` of it, the ε-margin search the rest; no NLP
@@ -100,6 +108,7 @@ class AdaptationLoop:
     _last_tick: int = -1
     _tick: int = 0
     _differs: bool = False
+    _on_edge: bool = False  # the last run found only the ε-margin plan
 
     @classmethod
     def create(
@@ -128,9 +137,11 @@ class AdaptationLoop:
     def due(self, tick: int, margin: float) -> bool:
         """Whether FAPA runs at this tick."""
         self._tick = tick
+        scheduled = tick % self.period == 0
         if margin < self.margin_trigger:
-            return tick != self._last_tick
-        return tick % self.period == 0 and (self._differs or margin < 5 * self.margin_trigger)
+            held = self._on_edge and margin >= 0.0 and not scheduled
+            return tick != self._last_tick and not held
+        return scheduled and (self._differs or margin < 5 * self.margin_trigger)
 
     def step(
         self, state: LipState, plan: Plan, candidate: Plan, t: float
@@ -139,10 +150,16 @@ class AdaptationLoop:
         self._last_tick = self._tick
         t0 = time.perf_counter()
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
-        robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
-        res = robust.adapt(state, plan, candidate, t, deadline=t0 + self.robust_share * self.budget)
-        solve_time, nlp = res.solve_time, res.solves
-        if not res.found:
+        solve_time, nlp = 0.0, 0
+        if self._on_edge and self._tick % self.period != 0:
+            res = None  # no robust plan since the last scheduled run: the ε-margin one
+        else:
+            robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
+            deadline = t0 + self.robust_share * self.budget
+            res = robust.adapt(state, plan, candidate, t, deadline=deadline)
+            solve_time, nlp = res.solve_time, res.solves
+            self._on_edge = not res.found
+        if res is None or not res.found:
             res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
             solve_time += res.solve_time
             nlp += res.solves

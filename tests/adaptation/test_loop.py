@@ -69,3 +69,24 @@ def test_a_spent_budget_is_a_counted_failure_and_the_plan_is_kept(template, scen
     new, res = loop.step(pushed, plan, plan, t)
     assert new is plan and not res.found and "budget spent" in res.status
     assert loop.summary()["failures"] == 1
+
+
+def test_after_an_eps_margin_plan_the_trigger_holds_while_that_plan_is_feasible(
+    template, scenes, params
+):
+    world, plan = scenes["empty"]
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, math.inf)
+    t, st = nominal("empty", plan, params)[450]
+    pushed = LipState(st.com, st.com_velocity + [-0.25, 0.0, 0.0], st.zmp)
+    assert loop.due(451, -1e-3)
+    new, res = loop.step(pushed, plan, plan, t)
+    assert res.found and res.margin < loop.robust_margin, res.status  # no robust plan
+    assert not loop.due(452, 1e-5)  # held: the current plan is feasible
+    assert loop.due(453, -1e-6)  # infeasible: at once, the ε-margin search only
+    before = loop.nlp_solves
+    _, res = loop.step(pushed, new, plan, t)
+    assert res.found and loop.nlp_solves - before == res.solves
+    assert loop.due(460, 1e-5)  # scheduled: the robust search first again
+    _, res = loop.step(pushed, new, plan, t)  # (from the adapted plan it finds one)
+    assert res.found and res.margin >= loop.robust_margin - 1e-6, res.status
+    assert loop.due(461, 1e-5)  # no longer held
