@@ -214,7 +214,7 @@ class VFapaBranch(VFapa):
             msg = f"infeasible: footstep {empty[0]} reaches none of its patches"
             return AdaptResult.failure(problem, msg, 0, t0)
         s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
-        warm = tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
+        warm = self.current_patches(problem)
         if all(k in o for k, o in zip(warm, reach.options, strict=True)):
             self._leaf(s, warm, None)
         s.push(0.0, s.separable((), s.forward(())), ())
@@ -227,6 +227,19 @@ class VFapaBranch(VFapa):
                     self._leaf(s, node.assigned, node.guess)
             else:
                 self._expand(s, node)
+        return self._result(s, t0)
+
+    def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        """The current plan's and the candidate's assignments alone, as the leaves of a
+        search solve them (the same warm starts from the memory)."""
+        current, home = self.current_patches(problem), problem.patches
+        options = [sorted({a, b}) for a, b in zip(current, home, strict=True)]
+        links = [np.ones((len(a), len(b)), dtype=bool) for a, b in itertools.pairwise(options)]
+        reach = Reachable(options, links)
+        s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
+        for combo in dict.fromkeys((current, home)):
+            if not s.late():
+                self._leaf(s, combo, None)
         return self._result(s, t0)
 
     def _leaf(self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:

@@ -16,3 +16,6 @@ class FFapa(Fapa):
 
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
         return self.solve(problem, deadline)
+
+    def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        return self.solve(problem, deadline)  # one assignment: the same as adapt

@@ -77,6 +77,14 @@ class AdaptationLoop:
     starts a run at once as before; the scheduled runs retry the robust
     margin.
 
+    A scheduled run at a footstep where the last two searches (robust plans
+    found) chose the same patches, with a comfortable margin, only refines
+    (:meth:`Fapa.refine`: the current plan's patches and the candidate's, two
+    F-FAPA solves) and searches only when neither gives a plan: between a
+    push and the next footstep the search would otherwise prove the same
+    choice again every 100 ms. Every run below the margin trigger, and the
+    first two at each footstep, search all the patches.
+
     Each run has a wall-time ``budget``: the robust search gets until
     ``robust_share`` of it, the ε-margin search the rest; no NLP
     solve starts after the budget, so a run ends at most one NLP solve late,
@@ -109,6 +117,9 @@ class AdaptationLoop:
     _tick: int = 0
     _differs: bool = False
     _on_edge: bool = False  # the last run found only the ε-margin plan
+    _settled: int | None = None  # the footstep at which the scheduled runs refine
+    _searched: tuple[int, tuple[int, ...]] | None = None  # the last search's footstep, patches
+    _margin: float = math.inf  # the margin given to the last due()
 
     @classmethod
     def create(
@@ -136,7 +147,7 @@ class AdaptationLoop:
 
     def due(self, tick: int, margin: float) -> bool:
         """Whether FAPA runs at this tick."""
-        self._tick = tick
+        self._tick, self._margin = tick, margin
         scheduled = tick % self.period == 0
         if margin < self.margin_trigger:
             held = self._on_edge and margin >= 0.0 and not scheduled
@@ -150,19 +161,20 @@ class AdaptationLoop:
         self._last_tick = self._tick
         t0 = time.perf_counter()
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
-        solve_time, nlp = 0.0, 0
-        if self._on_edge and self._tick % self.period != 0:
-            res = None  # no robust plan since the last scheduled run: the ε-margin one
-        else:
-            robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
-            deadline = t0 + self.robust_share * self.budget
-            res = robust.adapt(state, plan, candidate, t, deadline=deadline)
+        robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
+        l = plan.phase_at(t).step
+        res, solve_time, nlp = None, 0.0, 0
+        scheduled = self._tick % self.period == 0
+        if scheduled and self._settled == l and self._margin >= self.margin_trigger:
+            res = robust.refine(state, plan, candidate, t, deadline=end)
             solve_time, nlp = res.solve_time, res.solves
-            self._on_edge = not res.found
         if res is None or not res.found:
-            res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
-            solve_time += res.solve_time
-            nlp += res.solves
+            res, more_time, more = self._search(robust, state, plan, candidate, t, t0, scheduled)
+            solve_time, nlp = solve_time + more_time, nlp + more
+            # settled: two robust searches in a row at this footstep chose these patches
+            found = (l, res.patches) if res.found and not self._on_edge else None
+            self._settled = l if found is not None and found == self._searched else None
+            self._searched = found
         self.solves += 1
         self.nlp_solves += nlp
         self.solve_ms.append(solve_time * 1e3)
@@ -177,6 +189,33 @@ class AdaptationLoop:
         l = res.l
         self._differs = new.subplan(l, self.horizon) != candidate.subplan(l, self.horizon)
         return new, res
+
+    def _search(
+        self,
+        robust: Fapa,
+        state: LipState,
+        plan: Plan,
+        candidate: Plan,
+        t: float,
+        t0: float,
+        scheduled: bool,
+    ) -> tuple[AdaptResult, float, int]:
+        """The searches of a run: the robust one (unless it just failed and the tick is not
+        scheduled), then if it found nothing the ε-margin one; the result, their time [s]
+        and NLP solves."""
+        end = t0 + self.budget if math.isfinite(self.budget) else math.inf
+        solve_time, nlp = 0.0, 0
+        res = None
+        if not self._on_edge or scheduled:
+            deadline = t0 + self.robust_share * self.budget
+            res = robust.adapt(state, plan, candidate, t, deadline=deadline)
+            solve_time, nlp = res.solve_time, res.solves
+            self._on_edge = not res.found
+        if res is None or not res.found:
+            res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
+            solve_time += res.solve_time
+            nlp += res.solves
+        return res, solve_time, nlp
 
     def summary(self) -> dict[str, Any]:
         """The ``fapa`` block of the run summary."""

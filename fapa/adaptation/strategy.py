@@ -2,7 +2,8 @@
 
 A strategy (F-FAPA, V-FAPA by enumeration, V-FAPA by bonmin; made by
 :func:`fapa.adaptation.make_fapa`) adapts the subplan at t_k through
-:meth:`Fapa.adapt`; :meth:`Fapa.solve` solves the F-FAPA NLP of one patch
+:meth:`Fapa.adapt`, or only re-optimizes it on the current plan's patches or the
+candidate's through :meth:`Fapa.refine`; :meth:`Fapa.solve` solves the F-FAPA NLP of one patch
 assignment with the strategy's NLP solvers, in order, each with its retries:
 a small least violation again with a larger elastic weight, a solution the
 exact check of (9) rejects again with (21) tightened by the deficit.
@@ -126,6 +127,51 @@ class Fapa(abc.ABC):
         problem = self.build(state, plan, candidate, t)
         res = self._adapt(problem, t0, deadline)
         return replace(res, solve_time=time.perf_counter() - t0)
+
+    def refine(
+        self,
+        state: LipState,
+        plan: Plan,
+        candidate: Plan,
+        t: float,
+        deadline: float = math.inf,
+    ) -> AdaptResult:
+        """Adapt the subplan at time t [s] on the current plan's patches or the candidate's;
+        never raises on solver failure.
+
+        The F-FAPA solves of those (at most) two assignments (:meth:`solve`,
+        verified by the independent check as every plan), the cheaper one: the
+        continuous re-optimization of the plan a search chose, or the return
+        to the candidate's patches, without a search over the others.
+        Arguments as for :meth:`adapt`.
+
+        Raises:
+            PlanError: the plans do not match.
+        """
+        t0 = time.perf_counter()
+        problem = self.build(state, plan, candidate, t)
+        res = self._refine(problem, t0, deadline)
+        return replace(res, solve_time=time.perf_counter() - t0)
+
+    def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        """:meth:`refine` of ``problem`` (built on the candidate's patches)."""
+        current = self.current_patches(problem)
+        best = None
+        solves = 0
+        for combo in dict.fromkeys((current, problem.patches)):
+            sub = problem if combo == problem.patches else self.with_patches(problem, combo)
+            cutoff = math.inf if best is None else best.cost
+            res = self.solve(sub, deadline, cutoff)
+            solves += res.solves
+            if res.found and (best is None or res.cost < best.cost):
+                best = res
+        if best is None:
+            return replace(res, solves=solves)
+        return replace(best, solves=solves)
+
+    def current_patches(self, problem: FapaProblem) -> tuple[int, ...]:
+        """The patches the current plan puts footsteps l+1 .. l+F' on."""
+        return tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
 
     @abc.abstractmethod
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:

@@ -223,3 +223,29 @@ def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
             assert own[2] == pytest.approx(deviation, rel=1e-4, abs=1e-7)
             reused += 1
     assert reused >= 3
+
+
+def test_refine_solves_the_current_and_the_candidates_patches_and_no_others(
+    template, params, stone_world
+):
+    world, plan, traj = stone_world
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    t, st = traj[451]
+    state = LipState(st.com, st.com_velocity + 0.16 * PUSH, st.zmp)
+    first = branch.adapt(state, plan, plan, t)
+    assert first.found, first.status
+    new = plan.override(first.l, first.subplan)
+    home = enum.build(state, new, plan, t).patches
+    assert first.patches != home  # the push moved footsteps to other stones
+    later_t, later_st = traj[461]
+    calm = LipState(later_st.com, later_st.com_velocity + 0.1 * PUSH, later_st.zmp)
+    for fapa in (enum, branch):
+        full = fapa.adapt(calm, new, plan, later_t)
+        res = fapa.refine(calm, new, plan, later_t)
+        assert res.found and res.patches in (first.patches, home), res.status
+        assert res.cost >= full.cost - 1e-6 * max(1.0, full.cost)  # no better than a search
+        assert res.solves <= 2 * (1 + 1 + 2)  # two assignments, their retries
+        assert proxsuite_feasible(calm, new.override(res.l, res.subplan), later_t, params)
+        late = fapa.refine(calm, new, plan, later_t, deadline=time.perf_counter() - 1.0)
+        assert not late.found and BUDGET_SPENT in late.status

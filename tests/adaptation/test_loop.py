@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
+from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop, VFapaBranch
 from fapa.errors import InputError
 from fapa.mpc import LipState
 
@@ -90,3 +90,34 @@ def test_after_an_eps_margin_plan_the_trigger_holds_while_that_plan_is_feasible(
     _, res = loop.step(pushed, new, plan, t)  # (from the adapted plan it finds one)
     assert res.found and res.margin >= loop.robust_margin - 1e-6, res.status
     assert loop.due(461, 1e-5)  # no longer held
+
+
+def test_scheduled_runs_refine_once_two_searches_chose_the_same_patches(
+    template, scenes, params, monkeypatch
+):
+    world, plan = scenes["two-patches"]
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, math.inf)
+    refined = []
+    refine = VFapaBranch.refine
+
+    def counted(self, *args, **kwargs):
+        refined.append(args[3])
+        return refine(self, *args, **kwargs)
+
+    monkeypatch.setattr(VFapaBranch, "refine", counted)
+    t, st = nominal("two-patches", plan, params)[450]
+    pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
+    assert loop.due(451, -1e-3)
+    new, first = loop.step(pushed, plan, plan, t)
+    assert first.found and first.adapted, first.status
+    assert loop.due(460, 0.01)  # scheduled: the plan differs from the candidate
+    new, res = loop.step(pushed, new, plan, t)  # the same patches twice: settled
+    assert res.patches == first.patches and not refined
+    assert not loop.due(455, 0.01) and loop.due(470, 0.01)
+    before = loop.nlp_solves
+    new, res = loop.step(pushed, new, plan, t)
+    assert refined == [t] and res.found and res.patches == first.patches
+    assert loop.nlp_solves - before <= 2 * (1 + 1 + 2)  # two assignments, their retries
+    assert loop.due(473, 1e-4)  # below the trigger: a search at once, never a refinement
+    loop.step(pushed, new, plan, t)
+    assert refined == [t]
