@@ -104,7 +104,8 @@ class VFapaBonmin(VFapa):
 
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
         if time.perf_counter() >= deadline:
-            return AdaptResult.failure(problem, f"bonmin: {BUDGET_SPENT}", 0, t0)
+            failure = AdaptResult.failure(problem, f"bonmin: {BUDGET_SPENT}", 0, t0)
+            return replace(failure, complete=False)
         n = problem.n
         nlp = self.nlps.nlp(n, problem.tail, "minlp")
         options = self.options(problem)

@@ -240,6 +240,7 @@ class VFapaBranch(VFapa):
         for combo in dict.fromkeys((current, home)):
             if not s.late():
                 self._leaf(s, combo, None)
+        s.late()  # (a solve the deadline cut)
         return self._result(s, t0)
 
     def _leaf(self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:
@@ -448,7 +449,8 @@ class VFapaBranch(VFapa):
         )
         if s.timed_out:
             note += f", {BUDGET_SPENT}"
+        done = not s.timed_out
         if s.best is None:
             status = f"no assignment found ({note}; last: {s.last})"
-            return AdaptResult.failure(s.problem, status, s.solves, t0)
-        return replace(s.best, status=f"{s.best.status} ({note})", solves=s.solves)
+            return replace(AdaptResult.failure(s.problem, status, s.solves, t0), complete=done)
+        return replace(s.best, status=f"{s.best.status} ({note})", solves=s.solves, complete=done)

@@ -88,7 +88,9 @@ class AdaptationLoop:
     Each run has a wall-time ``budget``: the robust search gets until
     ``robust_share`` of it, the ε-margin search the rest; no NLP
     solve starts after the budget, so a run ends at most one NLP solve late,
-    with a verified plan or a counted failure.
+    with a verified plan or a counted failure. A run whose search the budget
+    cut is continued at the next tick (its searches start from what
+    :mod:`fapa.adaptation.memory` kept), and does not count towards settling.
 
     Attributes:
         fapa: the strategy.
@@ -120,6 +122,7 @@ class AdaptationLoop:
     _settled: int | None = None  # the footstep at which the scheduled runs refine
     _searched: tuple[int, tuple[int, ...]] | None = None  # the last search's footstep, patches
     _margin: float = math.inf  # the margin given to the last due()
+    _unfinished: bool = False  # the last run's deadline cut its search
 
     @classmethod
     def create(
@@ -149,6 +152,8 @@ class AdaptationLoop:
         """Whether FAPA runs at this tick."""
         self._tick, self._margin = tick, margin
         scheduled = tick % self.period == 0
+        if self._unfinished:  # the last run's deadline cut it: continue
+            return tick != self._last_tick
         if margin < self.margin_trigger:
             held = self._on_edge and margin >= 0.0 and not scheduled
             return tick != self._last_tick and not held
@@ -172,9 +177,10 @@ class AdaptationLoop:
             res, more_time, more = self._search(robust, state, plan, candidate, t, t0, scheduled)
             solve_time, nlp = solve_time + more_time, nlp + more
             # settled: two robust searches in a row at this footstep chose these patches
-            found = (l, res.patches) if res.found and not self._on_edge else None
+            found = (l, res.patches) if res.found and res.complete and not self._on_edge else None
             self._settled = l if found is not None and found == self._searched else None
             self._searched = found
+        self._unfinished = not res.complete
         self.solves += 1
         self.nlp_solves += nlp
         self.solve_ms.append(solve_time * 1e3)

@@ -156,6 +156,8 @@ class AdaptResult:
             assignment can start.
         escalated: that solve used the larger elastic weight of a retry
             (:data:`fapa.adaptation.solve.ESCALATE_FACTOR` times ρ).
+        complete: the search ended before its deadline (a plan found after
+            the deadline cut it is verified, but a better one may exist).
     """
 
     found: bool
@@ -170,6 +172,7 @@ class AdaptResult:
     margin: float = math.nan
     x: np.ndarray | None = None
     escalated: bool = False
+    complete: bool = True
 
     @classmethod
     def failure(cls, problem: FapaProblem, status: str, solves: int, t0: float) -> AdaptResult:

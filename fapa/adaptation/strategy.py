@@ -57,6 +57,7 @@ class _Try:
     final: bool = False  # the problem is infeasible: no other solver is tried
     x: np.ndarray | None = None  # the last NLP solve's decision vector
     escalated: bool = False  # ... made with the larger elastic weight
+    cut: bool = False  # the deadline came before the next NLP solve
 
 
 class Fapa(abc.ABC):
@@ -157,17 +158,15 @@ class Fapa(abc.ABC):
         """:meth:`refine` of ``problem`` (built on the candidate's patches)."""
         current = self.current_patches(problem)
         best = None
-        solves = 0
+        solves, done = 0, True
         for combo in dict.fromkeys((current, problem.patches)):
             sub = problem if combo == problem.patches else self.with_patches(problem, combo)
             cutoff = math.inf if best is None else best.cost
             res = self.solve(sub, deadline, cutoff)
-            solves += res.solves
+            solves, done = solves + res.solves, done and res.complete
             if res.found and (best is None or res.cost < best.cost):
                 best = res
-        if best is None:
-            return replace(res, solves=solves)
-        return replace(best, solves=solves)
+        return replace(res if best is None else best, solves=solves, complete=done)
 
     def current_patches(self, problem: FapaProblem) -> tuple[int, ...]:
         """The patches the current plan puts footsteps l+1 .. l+F' on."""
@@ -286,7 +285,7 @@ class Fapa(abc.ABC):
             if attempt.final:
                 break
         failure = AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
-        return replace(failure, x=x, escalated=last)
+        return replace(failure, x=x, escalated=last, complete=not attempt.cut)
 
     def _bound(self, tighten: np.ndarray) -> np.ndarray:
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
@@ -302,14 +301,15 @@ class Fapa(abc.ABC):
     ) -> _Try:
         """One NLP solver on ``problem``, with its retries; none starts after ``deadline``."""
         if time.perf_counter() >= deadline:
-            return _Try(BUDGET_SPENT, 0, final=True)
+            return _Try(BUDGET_SPENT, 0, final=True, cut=True)
         rho = self.params.elastic_weight * (nlp_solve.ESCALATE_FACTOR if escalated else 1.0)
         run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)))
         solves = 1
         violation = nlp_solve.violation(run.slack, self.params.margin)
         if not escalated and run.success and 0.0 < violation < nlp_solve.ESCALATE:
             if time.perf_counter() >= deadline:
-                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True, x=run.x)
+                msg = f"{name}: {run.status}; {BUDGET_SPENT}"
+                return _Try(msg, solves, final=True, x=run.x, cut=True)
             # Barely infeasible: a multiplier may exceed ρ. Retry with a
             # much larger weight from there.
             rho *= nlp_solve.ESCALATE_FACTOR
@@ -357,7 +357,7 @@ class Fapa(abc.ABC):
                 break  # not the feasibility margin (no tightening helps), or given up
             if time.perf_counter() >= deadline:
                 msg = f"{status}; rejected: {why}; {BUDGET_SPENT}"
-                return _Try(msg, solves, final=True, x=x)
+                return _Try(msg, solves, final=True, x=x, cut=True)
             # The smooth form of (21) was optimistic by this much: tighten.
             tighten = tighten + np.maximum(-margins, 0.0) + nlp_solve.RETIGHTEN_EXTRA
             run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(tighten), x)

@@ -114,5 +114,8 @@ class VFapaSearch(VFapa):
             note += f", {BUDGET_SPENT}"
         if best is None:
             status = f"no assignment found ({note}; last: {last_status})"
-            return AdaptResult.failure(problem, status, solves, t0)
-        return replace(best, status=f"{best.status} ({note})", solves=solves)
+            failure = AdaptResult.failure(problem, status, solves, t0)
+            return replace(failure, complete=not timed_out)
+        return replace(
+            best, status=f"{best.status} ({note})", solves=solves, complete=not timed_out
+        )

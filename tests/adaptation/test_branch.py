@@ -138,6 +138,7 @@ def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_lat
     clock = _Clock(monkeypatch)
     full = branch.adapt(state, plan, plan, t)
     assert full.found and full.solves >= 6, full.status  # a search of several solves
+    assert full.complete
     longest = max(b - a for a, b in clock.solves)
     outcomes = set()
     for share in (0.0, 0.1, 0.25, 0.5, 0.75):
@@ -161,7 +162,7 @@ def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_lat
             assert proxsuite_feasible(state, new, t, params)
             outcomes.add("plan")
         else:
-            assert BUDGET_SPENT in res.status and math.isnan(res.cost)
+            assert BUDGET_SPENT in res.status and math.isnan(res.cost) and not res.complete
             assert res.subplan == plan.subplan(res.l, len(res.subplan) - 1)
             outcomes.add("failure")
     assert "failure" in outcomes  # the smallest budgets were too small to finish

@@ -68,7 +68,8 @@ def test_a_spent_budget_is_a_counted_failure_and_the_plan_is_kept(template, scen
     pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
     new, res = loop.step(pushed, plan, plan, t)
     assert new is plan and not res.found and "budget spent" in res.status
-    assert loop.summary()["failures"] == 1
+    assert not res.complete and loop.summary()["failures"] == 1
+    assert loop.due(3, 1.0)  # cut by its budget: continued at the next tick, whatever the margin
 
 
 def test_after_an_eps_margin_plan_the_trigger_holds_while_that_plan_is_feasible(
