@@ -186,7 +186,8 @@ def one_run(scene: str, method: str, magnitude: float, direction=DIRECTION) -> d
     )
     with threadpool_limits(limits=1, user_api="blas"), fapa_calls() as calls:
         s = run(config).summary
-    return {"outcome": s["outcome"], "rtf": s["real_time_factor"], "calls": calls}
+    nlp = s["fapa"]["nlp_solves"]
+    return {"outcome": s["outcome"], "rtf": s["real_time_factor"], "calls": calls, "nlp": nlp}
 
 
 def tolerated(scene: str, method: str, direction, hi: float, tol: float) -> float:
@@ -206,10 +207,11 @@ def tolerated(scene: str, method: str, direction, hi: float, tol: float) -> floa
 def _timing(args: tuple[str, str, float]) -> dict[str, Any]:
     scene, method, m_ex = args
     calls: list[float] = []
-    rtfs, outcomes = [], []
+    rtfs, outcomes, nlp = [], [], 0
     for frac in (0.0, 1 / 3, 2 / 3, 1.0):
         r = one_run(scene, method, frac * m_ex)
         calls += r["calls"]
+        nlp += r["nlp"]
         rtfs.append(r["rtf"])
         outcomes.append(r["outcome"])
     a = np.asarray(calls) if calls else np.zeros(1)
@@ -219,6 +221,8 @@ def _timing(args: tuple[str, str, float]) -> dict[str, Any]:
         "max": float(a.max()),
         "calls": len(calls),
         "rtf_min": min(rtfs),
+        "rtfs": rtfs,
+        "nlp_solves": nlp,
         "outcomes": outcomes,
     }
 
@@ -319,17 +323,19 @@ def tables(data: dict) -> str:
         lines += [_machine(t["machine"]), ""]
         lines += [
             "| world | patches per footstep | exhaustive tolerates [m/s²] | method | calls "
-            "| mean [ms] | p95 [ms] | max [ms] | min RTF | outcomes (0, 1/3, 2/3, 1) |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| NLP solves | mean [ms] | p95 [ms] | max [ms] | min RTF "
+            "| outcomes (0, 1/3, 2/3, 1) |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for w, per in sorted(t["times"].items(), key=lambda kv: t["patches_per_footstep"][kv[0]]):
             for m, r in per.items():
                 lines.append(
                     f"| {w} | {t['patches_per_footstep'][w]:.1f} | {t['exhaustive_tolerates'][w]:.1f} "
-                    f"| {m} | {r['calls']} | {r['mean']:.2f} | {r['p95']:.2f} | {r['max']:.2f} "
+                    f"| {m} | {r['calls']} | {r.get('nlp_solves', '—')} "
+                    f"| {r['mean']:.2f} | {r['p95']:.2f} | {r['max']:.2f} "
                     f"| {r['rtf_min']:.1f} | {', '.join(r['outcomes'])} |"
                 )
-        lines.append("")
+        lines += ["", LEGEND, ""]
     if "push" in data:
         p = data["push"]
         methods = [m for m in p["tolerated"] if p["tolerated"][m]]
@@ -363,6 +369,16 @@ def tables(data: dict) -> str:
         lines.append("")
     return "\n".join(lines + targets(data))
 
+
+LEGEND = (
+    "Per world and method, four closed-loop runs (template plant, 8.5 s, one push at "
+    f"{T_PUSH} s in direction {DIRECTION} of 0, 1/3, 2/3 and all of the largest magnitude "
+    "the enumeration survives): calls and NLP solves are those of the four runs (the NLP "
+    "solves do not depend on the machine's load when the method has no budget); mean, p95 "
+    "and max over every FAPA call (its searches together, wall time); min RTF the smallest "
+    "of the four runs' real-time factors (simulated time over the wall time of the whole "
+    "run loop: IS-MPC, FAPA and plant)."
+)
 
 MANY = 6.0
 """Patches per footstep from which the targets apply."""
