@@ -310,9 +310,15 @@ def push_phase(
 
 
 def _machine(m: dict[str, Any]) -> str:
+    reused = (
+        " The enumeration's tolerated pushes were reused from the previous bench.json "
+        "(`--reuse-exhaustive`; it has no budget, so they do not depend on the load)."
+        if m.get("reused_exhaustive")
+        else ""
+    )
     return (
         f"Load average {m['load_start']:.2f} → {m['load_end']:.2f} on {m['cpus']} CPUs, "
-        f"{m['jobs']} run(s) at a time, {m['wall_s']:.0f} s."
+        f"{m['jobs']} run(s) at a time, {m['wall_s']:.0f} s.{reused}"
     )
 
 
@@ -524,6 +530,7 @@ def main() -> None:
             "load_end": load1,
             "wall_s": round(time.perf_counter() - t0, 1),
             "jobs": args.jobs,
+            "reused_exhaustive": args.reuse_exhaustive,
         }
     if "push" in new and "push" in data:  # the methods run before stay
         new["push"]["tolerated"] = {**data["push"]["tolerated"], **new["push"]["tolerated"]}
