@@ -74,11 +74,11 @@ class AdaptationLoop:
     margin is the IS-MPC problem's own), and the run it would start would
     fail its robust search again and return the same assignment at nearly the
     same cost. A margin below 0 (a new push, the drift of a full-body plant)
-    starts a run at once as before; the scheduled runs retry the robust
-    margin.
+    starts a run at once, which then goes straight to the ε-margin search;
+    the scheduled runs retry the robust margin.
 
-    A scheduled run at a footstep where the last two searches (robust plans
-    found) chose the same patches, with a comfortable margin, only refines
+    A scheduled run at a footstep where the last two complete searches
+    (robust plans found) chose the same patches, with a comfortable margin, only refines
     (:meth:`Fapa.refine`: the current plan's patches and the candidate's, two
     F-FAPA solves) and searches only when neither gives a plan: between a
     push and the next footstep the search would otherwise prove the same
