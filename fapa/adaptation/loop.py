@@ -77,13 +77,13 @@ class AdaptationLoop:
     starts a run at once, which then goes straight to the ε-margin search;
     the scheduled runs retry the robust margin.
 
-    A scheduled run at a footstep where the last two complete searches
-    (robust plans found) chose the same patches, with a comfortable margin, only refines
+    A scheduled run at a footstep whose last search was complete and found a
+    robust plan, with a comfortable margin, only refines
     (:meth:`Fapa.refine`: the current plan's patches and the candidate's, two
     F-FAPA solves) and searches only when neither gives a plan: between a
     push and the next footstep the search would otherwise prove the same
     choice again every 100 ms. Every run below the margin trigger, and the
-    first two at each footstep, search all the patches.
+    first at each footstep, search all the patches.
 
     Each run has a wall-time ``budget``: the robust search gets until
     ``robust_share`` of it, the ε-margin search the rest; no NLP
@@ -120,7 +120,6 @@ class AdaptationLoop:
     _differs: bool = False
     _on_edge: bool = False  # the last run found only the ε-margin plan
     _settled: int | None = None  # the footstep at which the scheduled runs refine
-    _searched: tuple[int, tuple[int, ...]] | None = None  # the last search's footstep, patches
     _margin: float = math.inf  # the margin given to the last due()
     _unfinished: bool = False  # the last run's deadline cut its search
 
@@ -176,10 +175,9 @@ class AdaptationLoop:
         if res is None or not res.found:
             res, more_time, more = self._search(robust, state, plan, candidate, t, t0, scheduled)
             solve_time, nlp = solve_time + more_time, nlp + more
-            # settled: two robust searches in a row at this footstep chose these patches
-            found = (l, res.patches) if res.found and res.complete and not self._on_edge else None
-            self._settled = l if found is not None and found == self._searched else None
-            self._searched = found
+            # settled: a complete search at this footstep found a robust plan
+            settled = res.found and res.complete and not self._on_edge
+            self._settled = l if settled else None
         self._unfinished = not res.complete
         self.solves += 1
         self.nlp_solves += nlp

@@ -93,7 +93,7 @@ def test_after_an_eps_margin_plan_the_trigger_holds_while_that_plan_is_feasible(
     assert loop.due(461, 1e-5)  # no longer held
 
 
-def test_scheduled_runs_refine_once_two_searches_chose_the_same_patches(
+def test_scheduled_runs_refine_once_a_search_at_the_footstep_found_a_robust_plan(
     template, scenes, params, monkeypatch
 ):
     world, plan = scenes["two-patches"]
@@ -109,16 +109,14 @@ def test_scheduled_runs_refine_once_two_searches_chose_the_same_patches(
     t, st = nominal("two-patches", plan, params)[450]
     pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
     assert loop.due(451, -1e-3)
-    new, first = loop.step(pushed, plan, plan, t)
-    assert first.found and first.adapted, first.status
-    assert loop.due(460, 0.01)  # scheduled: the plan differs from the candidate
-    new, res = loop.step(pushed, new, plan, t)  # the same patches twice: settled
-    assert res.patches == first.patches and not refined
-    assert not loop.due(455, 0.01) and loop.due(470, 0.01)
+    new, first = loop.step(pushed, plan, plan, t)  # urgent: a search
+    assert first.found and first.adapted and first.complete, first.status
+    assert first.margin >= loop.robust_margin - 1e-6 and not refined
+    assert not loop.due(455, 0.01) and loop.due(460, 0.01)  # scheduled: the plan differs
     before = loop.nlp_solves
     new, res = loop.step(pushed, new, plan, t)
-    assert refined == [t] and res.found and res.patches == first.patches
+    assert refined == [t] and res.found and res.patches == first.patches, res.status
     assert loop.nlp_solves - before <= 2 * (1 + 1 + 2)  # two assignments, their retries
-    assert loop.due(473, 1e-4)  # below the trigger: a search at once, never a refinement
+    assert loop.due(463, 1e-4)  # below the trigger: a search at once, never a refinement
     loop.step(pushed, new, plan, t)
     assert refined == [t]
