@@ -74,8 +74,11 @@ class AdaptationLoop:
     margin is the IS-MPC problem's own), and the run it would start would
     fail its robust search again and return the same assignment at nearly the
     same cost. A margin below 0 (a new push, the drift of a full-body plant)
-    starts a run at once, which then goes straight to the ε-margin search;
-    the scheduled runs retry the robust margin.
+    starts a run at once, robust search first as always: on a full-body
+    plant an urgent run that went straight to the ε-margin search kept the
+    plan on the edge, where the tracking error made the next ticks
+    infeasible (the Talos walk on ``stairs`` with a 16 m/s² push and F-FAPA
+    then fell).
 
     A scheduled run at a footstep whose last search was complete and found a
     robust plan, with a comfortable margin, only refines
@@ -173,7 +176,7 @@ class AdaptationLoop:
             res = robust.refine(state, plan, candidate, t, deadline=end)
             solve_time, nlp = res.solve_time, res.solves
         if res is None or not res.found:
-            res, more_time, more = self._search(robust, state, plan, candidate, t, t0, scheduled)
+            res, more_time, more = self._search(robust, state, plan, candidate, t, t0)
             solve_time, nlp = solve_time + more_time, nlp + more
             # settled: a complete search at this footstep found a robust plan
             settled = res.found and res.complete and not self._on_edge
@@ -195,27 +198,16 @@ class AdaptationLoop:
         return new, res
 
     def _search(
-        self,
-        robust: Fapa,
-        state: LipState,
-        plan: Plan,
-        candidate: Plan,
-        t: float,
-        t0: float,
-        scheduled: bool,
+        self, robust: Fapa, state: LipState, plan: Plan, candidate: Plan, t: float, t0: float
     ) -> tuple[AdaptResult, float, int]:
-        """The searches of a run: the robust one (unless it just failed and the tick is not
-        scheduled), then if it found nothing the ε-margin one; the result, their time [s]
-        and NLP solves."""
+        """The searches of a run: the robust one, then if it found nothing the ε-margin one;
+        the result, their time [s] and NLP solves."""
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
-        solve_time, nlp = 0.0, 0
-        res = None
-        if not self._on_edge or scheduled:
-            deadline = t0 + self.robust_share * self.budget
-            res = robust.adapt(state, plan, candidate, t, deadline=deadline)
-            solve_time, nlp = res.solve_time, res.solves
-            self._on_edge = not res.found
-        if res is None or not res.found:
+        deadline = t0 + self.robust_share * self.budget
+        res = robust.adapt(state, plan, candidate, t, deadline=deadline)
+        solve_time, nlp = res.solve_time, res.solves
+        self._on_edge = not res.found
+        if not res.found:
             res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
             solve_time += res.solve_time
             nlp += res.solves

@@ -83,11 +83,8 @@ def test_after_an_eps_margin_plan_the_trigger_holds_while_that_plan_is_feasible(
     new, res = loop.step(pushed, plan, plan, t)
     assert res.found and res.margin < loop.robust_margin, res.status  # no robust plan
     assert not loop.due(452, 1e-5)  # held: the current plan is feasible
-    assert loop.due(453, -1e-6)  # infeasible: at once, the ε-margin search only
-    before = loop.nlp_solves
-    _, res = loop.step(pushed, new, plan, t)
-    assert res.found and loop.nlp_solves - before == res.solves
-    assert loop.due(460, 1e-5)  # scheduled: the robust search first again
+    assert loop.due(453, -1e-6)  # infeasible: at once
+    assert loop.due(460, 1e-5)  # scheduled: the robust search again
     _, res = loop.step(pushed, new, plan, t)  # (from the adapted plan it finds one)
     assert res.found and res.margin >= loop.robust_margin - 1e-6, res.status
     assert loop.due(461, 1e-5)  # no longer held
