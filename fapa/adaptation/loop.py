@@ -66,13 +66,34 @@ class AdaptationLoop:
     Each run first asks FAPA for a plan with ``robust_margin`` inside the
     feasibility region (9), and only when none exists for the paper's
     ε-margin plan: a plan on the very edge of the region leaves the next
-    ticks no room for the tracking error of a full-body plant, and keeps FAPA
-    running at every tick.
+    ticks no room for the tracking error of a full-body plant.
+
+    Once a run has found only the ε-margin plan, the margin trigger holds
+    until the next scheduled tick while the margin of the current plan stays
+    ≥ 0: that plan is then feasible at this tick (eq. (9) is exact, the
+    margin is the IS-MPC problem's own), and the run it would start would
+    fail its robust search again and return the same assignment at nearly the
+    same cost. A margin below 0 (a new push, the drift of a full-body plant)
+    starts a run at once, robust search first as always: on a full-body
+    plant an urgent run that went straight to the ε-margin search kept the
+    plan on the edge, where the tracking error made the next ticks
+    infeasible (the Talos walk on ``stairs`` with a 16 m/s² push and F-FAPA
+    then fell).
+
+    A scheduled run at a footstep whose last search was complete and found a
+    robust plan, with a comfortable margin, only refines
+    (:meth:`Fapa.refine`: the current plan's patches and the candidate's, two
+    F-FAPA solves) and searches only when neither gives a plan: between a
+    push and the next footstep the search would otherwise prove the same
+    choice again every 100 ms. Every run below the margin trigger, and the
+    first at each footstep, search all the patches.
 
     Each run has a wall-time ``budget``: the robust search gets until
     ``robust_share`` of it, the ε-margin search the rest; no NLP
     solve starts after the budget, so a run ends at most one NLP solve late,
-    with a verified plan or a counted failure.
+    with a verified plan or a counted failure. A run whose search the budget
+    cut is continued at the next tick (its searches start from what
+    :mod:`fapa.adaptation.memory` kept), and does not count towards settling.
 
     Attributes:
         fapa: the strategy.
@@ -100,6 +121,10 @@ class AdaptationLoop:
     _last_tick: int = -1
     _tick: int = 0
     _differs: bool = False
+    _on_edge: bool = False  # the last run found only the ε-margin plan
+    _settled: int | None = None  # the footstep at which the scheduled runs refine
+    _margin: float = math.inf  # the margin given to the last due()
+    _unfinished: bool = False  # the last run's deadline cut its search
 
     @classmethod
     def create(
@@ -127,10 +152,14 @@ class AdaptationLoop:
 
     def due(self, tick: int, margin: float) -> bool:
         """Whether FAPA runs at this tick."""
-        self._tick = tick
-        if margin < self.margin_trigger:
+        self._tick, self._margin = tick, margin
+        scheduled = tick % self.period == 0
+        if self._unfinished:  # the last run's deadline cut it: continue
             return tick != self._last_tick
-        return tick % self.period == 0 and (self._differs or margin < 5 * self.margin_trigger)
+        if margin < self.margin_trigger:
+            held = self._on_edge and margin >= 0.0 and not scheduled
+            return tick != self._last_tick and not held
+        return scheduled and (self._differs or margin < 5 * self.margin_trigger)
 
     def step(
         self, state: LipState, plan: Plan, candidate: Plan, t: float
@@ -140,12 +169,19 @@ class AdaptationLoop:
         t0 = time.perf_counter()
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
         robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
-        res = robust.adapt(state, plan, candidate, t, deadline=t0 + self.robust_share * self.budget)
-        solve_time, nlp = res.solve_time, res.solves
-        if not res.found:
-            res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
-            solve_time += res.solve_time
-            nlp += res.solves
+        l = plan.phase_at(t).step
+        res, solve_time, nlp = None, 0.0, 0
+        scheduled = self._tick % self.period == 0
+        if scheduled and self._settled == l and self._margin >= self.margin_trigger:
+            res = robust.refine(state, plan, candidate, t, deadline=end)
+            solve_time, nlp = res.solve_time, res.solves
+        if res is None or not res.found:
+            res, more_time, more = self._search(robust, state, plan, candidate, t, t0)
+            solve_time, nlp = solve_time + more_time, nlp + more
+            # settled: a complete search at this footstep found a robust plan
+            settled = res.found and res.complete and not self._on_edge
+            self._settled = l if settled else None
+        self._unfinished = not res.complete
         self.solves += 1
         self.nlp_solves += nlp
         self.solve_ms.append(solve_time * 1e3)
@@ -160,6 +196,22 @@ class AdaptationLoop:
         l = res.l
         self._differs = new.subplan(l, self.horizon) != candidate.subplan(l, self.horizon)
         return new, res
+
+    def _search(
+        self, robust: Fapa, state: LipState, plan: Plan, candidate: Plan, t: float, t0: float
+    ) -> tuple[AdaptResult, float, int]:
+        """The searches of a run: the robust one, then if it found nothing the ε-margin one;
+        the result, their time [s] and NLP solves."""
+        end = t0 + self.budget if math.isfinite(self.budget) else math.inf
+        deadline = t0 + self.robust_share * self.budget
+        res = robust.adapt(state, plan, candidate, t, deadline=deadline)
+        solve_time, nlp = res.solve_time, res.solves
+        self._on_edge = not res.found
+        if not res.found:
+            res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
+            solve_time += res.solve_time
+            nlp += res.solves
+        return res, solve_time, nlp
 
     def summary(self) -> dict[str, Any]:
         """The ``fapa`` block of the run summary."""

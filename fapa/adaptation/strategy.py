@@ -2,7 +2,8 @@
 
 A strategy (F-FAPA, V-FAPA by enumeration, V-FAPA by bonmin; made by
 :func:`fapa.adaptation.make_fapa`) adapts the subplan at t_k through
-:meth:`Fapa.adapt`; :meth:`Fapa.solve` solves the F-FAPA NLP of one patch
+:meth:`Fapa.adapt`, or only re-optimizes it on the current plan's patches or the
+candidate's through :meth:`Fapa.refine`; :meth:`Fapa.solve` solves the F-FAPA NLP of one patch
 assignment with the strategy's NLP solvers, in order, each with its retries:
 a small least violation again with a larger elastic weight, a solution the
 exact check of (9) rejects again with (21) tightened by the deficit.
@@ -56,6 +57,7 @@ class _Try:
     final: bool = False  # the problem is infeasible: no other solver is tried
     x: np.ndarray | None = None  # the last NLP solve's decision vector
     escalated: bool = False  # ... made with the larger elastic weight
+    cut: bool = False  # the deadline came before the next NLP solve
 
 
 class Fapa(abc.ABC):
@@ -126,6 +128,49 @@ class Fapa(abc.ABC):
         problem = self.build(state, plan, candidate, t)
         res = self._adapt(problem, t0, deadline)
         return replace(res, solve_time=time.perf_counter() - t0)
+
+    def refine(
+        self,
+        state: LipState,
+        plan: Plan,
+        candidate: Plan,
+        t: float,
+        deadline: float = math.inf,
+    ) -> AdaptResult:
+        """Adapt the subplan at time t [s] on the current plan's patches or the candidate's;
+        never raises on solver failure.
+
+        The F-FAPA solves of those (at most) two assignments (:meth:`solve`,
+        verified by the independent check as every plan), the cheaper one: the
+        continuous re-optimization of the plan a search chose, or the return
+        to the candidate's patches, without a search over the others.
+        Arguments as for :meth:`adapt`.
+
+        Raises:
+            PlanError: the plans do not match.
+        """
+        t0 = time.perf_counter()
+        problem = self.build(state, plan, candidate, t)
+        res = self._refine(problem, t0, deadline)
+        return replace(res, solve_time=time.perf_counter() - t0)
+
+    def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+        """:meth:`refine` of ``problem`` (built on the candidate's patches)."""
+        current = self.current_patches(problem)
+        best = None
+        solves, done = 0, True
+        for combo in dict.fromkeys((current, problem.patches)):
+            sub = problem if combo == problem.patches else self.with_patches(problem, combo)
+            cutoff = math.inf if best is None else best.cost
+            res = self.solve(sub, deadline, cutoff)
+            solves, done = solves + res.solves, done and res.complete
+            if res.found and (best is None or res.cost < best.cost):
+                best = res
+        return replace(res if best is None else best, solves=solves, complete=done)
+
+    def current_patches(self, problem: FapaProblem) -> tuple[int, ...]:
+        """The patches the current plan puts footsteps l+1 .. l+F' on."""
+        return tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
 
     @abc.abstractmethod
     def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
@@ -240,7 +285,7 @@ class Fapa(abc.ABC):
             if attempt.final:
                 break
         failure = AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
-        return replace(failure, x=x, escalated=last)
+        return replace(failure, x=x, escalated=last, complete=not attempt.cut)
 
     def _bound(self, tighten: np.ndarray) -> np.ndarray:
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
@@ -256,14 +301,15 @@ class Fapa(abc.ABC):
     ) -> _Try:
         """One NLP solver on ``problem``, with its retries; none starts after ``deadline``."""
         if time.perf_counter() >= deadline:
-            return _Try(BUDGET_SPENT, 0, final=True)
+            return _Try(BUDGET_SPENT, 0, final=True, cut=True)
         rho = self.params.elastic_weight * (nlp_solve.ESCALATE_FACTOR if escalated else 1.0)
         run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(np.zeros(3)))
         solves = 1
         violation = nlp_solve.violation(run.slack, self.params.margin)
         if not escalated and run.success and 0.0 < violation < nlp_solve.ESCALATE:
             if time.perf_counter() >= deadline:
-                return _Try(f"{name}: {run.status}; {BUDGET_SPENT}", solves, final=True, x=run.x)
+                msg = f"{name}: {run.status}; {BUDGET_SPENT}"
+                return _Try(msg, solves, final=True, x=run.x, cut=True)
             # Barely infeasible: a multiplier may exceed ρ. Retry with a
             # much larger weight from there.
             rho *= nlp_solve.ESCALATE_FACTOR
@@ -311,7 +357,7 @@ class Fapa(abc.ABC):
                 break  # not the feasibility margin (no tightening helps), or given up
             if time.perf_counter() >= deadline:
                 msg = f"{status}; rejected: {why}; {BUDGET_SPENT}"
-                return _Try(msg, solves, final=True, x=x)
+                return _Try(msg, solves, final=True, x=x, cut=True)
             # The smooth form of (21) was optimistic by this much: tighten.
             tighten = tighten + np.maximum(-margins, 0.0) + nlp_solve.RETIGHTEN_EXTRA
             run = nlp_solve.run_nlp(self.nlps, problem, name, rho, self._bound(tighten), x)
