@@ -36,3 +36,20 @@ def test_run_ids_are_stable_and_differ_by_case_and_magnitude():
     assert a.run_id(1.0) == again.run_id(1.0) and a.case_id == again.case_id
     assert len({a.run_id(1.0), a.run_id(2.0), b.run_id(1.0)}) == 3
     assert a.config(2.0).pushes[0].magnitude == 2.0 and a.config(2.0).duration == 7.51
+
+
+def test_replanning_on_and_off_are_cases_of_the_adapting_modes_only():
+    base = {"scenes": ["empty"], "directions": 1, "times": [4.5], "magnitudes": [1.0]}
+    cases = expand_cases(parse_spec({**base, "adapt": ["none", "f-fapa"], "replan": [True, False]}))
+    assert [(c.adapt, c.replan) for c in cases] == [
+        ("none", True),
+        ("f-fapa", True),
+        ("f-fapa", False),
+    ]
+    assert [c.label for c in cases] == ["none", "f-fapa", "f-fapa, no replan"]
+    assert [c.config(1.0).replan for c in cases] == [True, True, False]
+    on, off = cases[1], cases[2]
+    assert on.case_id != off.case_id
+    # replanning on is the default: the ids of runs recorded before the field existed hold
+    default = expand_cases(parse_spec({**base, "adapt": ["f-fapa"]}))
+    assert default[0].case_id == on.case_id

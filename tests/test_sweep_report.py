@@ -54,3 +54,15 @@ def test_the_summary_counts_outcomes_and_gives_the_mean_and_smallest_per_mode() 
     assert "| 0.0 | (+1.000, +0.000, +0.000) | 2.00 |" in md
     assert "| 90.0 | (+0.000, +1.000, +0.000) | ≥ 4.00 |" in md
     assert "| mean / min | | 3.00 / 2.00 |" in md
+
+
+def test_replanning_off_is_its_own_column() -> None:
+    on = _rows({2.0: "completed", 4.0: "infeasible"})
+    off = [
+        {**r, "case_id": "c2", "adapt": "f-fapa", "replan": False}
+        for r in _rows({2.0: "infeasible"})
+    ]
+    on = [{**r, "adapt": "f-fapa", "replan": True} for r in on]
+    md = summary_markdown(summarize(on + off), on + off, "title")
+    assert "| azimuth [°] | direction | f-fapa | f-fapa, no replan |" in md
+    assert "| 0.0 | (+1.000, +0.000, +0.000) | 2.00 | < 2.00 |" in md

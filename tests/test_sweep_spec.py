@@ -28,6 +28,8 @@ from fapa.sweep import parse_spec
         ),
         (SMALL.replace("directions = [", "directions = [[0, 0, 0], "), "directions[0]: "),
         (SMALL + "seeds = [0, 1]\n", "seeds: with jitter = 0"),
+        (SMALL + "replan = [true, true]\n", "replan: expected true, false or a list"),
+        (SMALL + "replan = 'yes'\n", "replan: expected true, false or a list"),
         ("scenes = [", "not valid TOML"),
     ],
 )

@@ -52,6 +52,7 @@ class Case:
         stop_time: sim time the run stops at [s]; None: the end of the plan.
         magnitudes: magnitudes to run [m/s²], or None.
         bisection: bisection bounds, or None.
+        replan: on-line replanning on a scene planned to a goal.
     """
 
     scene: str
@@ -70,6 +71,12 @@ class Case:
     stop_time: float | None
     magnitudes: tuple[float, ...] | None = None
     bisection: Bisection | None = None
+    replan: bool = True
+
+    @property
+    def label(self) -> str:
+        """The adaptation mode as the tables name it (:func:`mode_label`)."""
+        return mode_label(self.adapt, self.replan)
 
     @property
     def azimuth_deg(self) -> float:
@@ -78,7 +85,11 @@ class Case:
         return round(a, 9) % 360.0
 
     def _key(self) -> dict[str, Any]:
+        # replanning off is part of the identity; on (the default) adds nothing, so
+        # runs recorded before the field existed keep their ids
+        extra = {} if self.replan else {"replan": False}
         return {
+            **extra,
             "format": FORMAT_VERSION,
             "scene": self.scene,
             "plant": self.plant,
@@ -121,7 +132,13 @@ class Case:
             duration=self.stop_time,
             rrd=rrd,
             mpc_solver=cast("MpcSolver", self.mpc_solver),  # checked by _check_names
+            replan=self.replan,
         )
+
+
+def mode_label(adapt: str, replan: bool) -> str:
+    """An adaptation mode as tables and plots name it: ``, no replan`` added when off."""
+    return adapt if replan else f"{adapt}, no replan"
 
 
 def _hash(key: Mapping[str, Any]) -> str:
@@ -217,6 +234,11 @@ def _stop_time(
     return None
 
 
+def _replans(spec: SweepSpec, mode: str) -> tuple[bool, ...]:
+    """The replanning values of a mode's cases: without adaptation nothing replans."""
+    return spec.replan if mode != "none" else (True,)
+
+
 def expand_cases(spec: SweepSpec) -> tuple[Case, ...]:
     """Every case of a spec, after checking it against the scenes and plants.
 
@@ -261,8 +283,10 @@ def expand_cases(spec: SweepSpec) -> tuple[Case, ...]:
                             stop_time=stop,
                             magnitudes=spec.magnitudes,
                             bisection=spec.bisection,
+                            replan=replan,
                         )
                         for mode in spec.adapt
+                        for replan in _replans(spec, mode)
                         for d in spec.directions
                     ]
     return tuple(cases)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from fapa.sweep.cases import mode_label
 from fapa.sweep.outcomes import RUN_OUTCOMES, SURVIVAL_RULE
 
 
@@ -24,7 +25,8 @@ class CaseResult:
         case_id: the case.
         scene: scene.
         plant: plant.
-        adapt: adaptation mode.
+        adapt: adaptation mode (:func:`fapa.sweep.cases.mode_label`: with
+            ``, no replan`` when replanning was off).
         direction: push direction (3,).
         azimuth_deg: its azimuth [deg].
         t_push: push time [s].
@@ -89,7 +91,7 @@ def summarize(
                 case_id=cid,
                 scene=str(r0["scene"]),
                 plant=str(r0["plant"]),
-                adapt=str(r0["adapt"]),
+                adapt=mode_label(str(r0["adapt"]), r0.get("replan") is not False),
                 direction=(float(r0["dir_x"]), float(r0["dir_y"]), float(r0["dir_z"])),
                 azimuth_deg=float(r0["azimuth_deg"]),
                 t_push=float(r0["t_push"]),

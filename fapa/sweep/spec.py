@@ -63,6 +63,7 @@ _FIELDS = frozenset(
         "settle",
         "rrd",
         "max_runs",
+        "replan",
     }
 )
 """The fields of a spec."""
@@ -90,6 +91,8 @@ class SweepSpec:
         time_limit: wall time allowed per run [s].
         settle: stop a run this long after its push ends [s]; None: the whole plan.
         rrd: write a recording per run.
+        replan: on-line replanning on (True) and/or off (False) on scenes planned
+            to a goal; every value is a case.
         robot: gait parameters; None: each plant's.
         fapa_solver: FAPA solver name.
         mpc_solver: IS-MPC QP solver.
@@ -113,6 +116,7 @@ class SweepSpec:
     time_limit: float = 600.0
     settle: float | None = 3.0
     rrd: bool = False
+    replan: tuple[bool, ...] = (True,)
     robot: str | None = None
     fapa_solver: str = "default"
     mpc_solver: str = "structured"
@@ -407,12 +411,19 @@ def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") ->
     rrd = data.get("rrd", False)
     if not isinstance(rrd, bool):
         raise InputError(f"{name}: rrd: expected true or false, got {rrd!r}")
+    replan = _replan(data, name)
     n_times = len(times if times is not None else phases or ())
     per_case = len(magnitudes) if magnitudes is not None else bisection.max_runs  # type: ignore[union-attr]  # _magnitudes gives one of the two
     _check_runs(
         data,
         name,
-        len(scenes) * len(plants) * len(adapt) * len(directions) * n_times * len(seeds),
+        len(scenes)
+        * len(plants)
+        * len(adapt)
+        * len(directions)
+        * n_times
+        * len(seeds)
+        * len(replan),
         per_case,
     )
     return SweepSpec(
@@ -431,6 +442,7 @@ def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") ->
         time_limit=time_limit,
         settle=settle,
         rrd=rrd,
+        replan=replan,
         robot=_string(data, "robot", name, None),
         fapa_solver=_string(data, "fapa_solver", name, "default") or "default",
         mpc_solver=_string(data, "mpc_solver", name, "structured") or "structured",
@@ -438,6 +450,17 @@ def parse_spec(data: Mapping[str, Any], name: str = "spec", source: str = "") ->
         source=source,
         name=name,
     )
+
+
+def _replan(data: Mapping[str, Any], name: str) -> tuple[bool, ...]:
+    """``replan``: true, false or a list of both (default [true])."""
+    value = data.get("replan", [True])
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(v, bool) for v in values) or len(set(values)) < len(values):
+        raise InputError(
+            f"{name}: replan: expected true, false or a list of them without repeats, got {value!r}"
+        )
+    return tuple(values)
 
 
 def load_spec(path: str | Path) -> SweepSpec:

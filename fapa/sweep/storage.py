@@ -46,6 +46,7 @@ def schema() -> Any:
             ("plant", pa.string()),
             ("robot", pa.string()),
             ("adapt", pa.string()),
+            ("replan", pa.bool_()),
             ("fapa_solver", pa.string()),
             ("mpc_solver", pa.string()),
             ("dir_x", pa.float64()),
@@ -76,6 +77,20 @@ def schema() -> Any:
             ("summary_json", pa.string()),
         ]
     )
+
+
+def _schemas() -> tuple[Any, ...]:
+    """The schemas a part file may have: :func:`schema`, and the one before ``replan``
+    (its runs replanned: read as ``replan = True``)."""
+    current = schema()
+    return current, current.remove(current.get_field_index("replan"))
+
+
+def _replan_default(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    for r in rows:
+        if r.get("replan") is None:
+            r["replan"] = True
+    return rows
 
 
 def versions() -> dict[str, str]:
@@ -116,6 +131,7 @@ def _case_columns(case: Case, magnitude: float) -> dict[str, Any]:
         "plant": case.plant,
         "robot": case.robot,
         "adapt": case.adapt,
+        "replan": case.replan,
         "fapa_solver": case.fapa_solver,
         "mpc_solver": case.mpc_solver,
         "dir_x": case.direction[0],
@@ -203,10 +219,9 @@ def _read_part(path: Path) -> list[dict[str, Any]]:
         table = pq.read_table(path)
     except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ...
         raise ValueError(f"{type(exc).__name__}: {exc}") from exc
-    expected = schema()
-    if not table.schema.remove_metadata().equals(expected):
+    if not any(table.schema.remove_metadata().equals(x) for x in _schemas()):
         raise ValueError("its columns are not those of a part file")
-    rows: list[dict[str, Any]] = table.to_pylist()
+    rows: list[dict[str, Any]] = _replan_default(table.to_pylist())
     if len(rows) != 1 or not rows[0]["run_id"] or path.name != f"part-{rows[0]['run_id']}.parquet":
         raise ValueError("it does not hold the one run its name says")
     return rows
@@ -216,16 +231,16 @@ def _read_all(paths: list[Path]) -> list[dict[str, Any]] | None:
     """Every part file at once, or None when one of them is not a good part file."""
     import pyarrow.dataset as ds
 
-    expected = schema()
+    schemas = _schemas()
     try:
-        dataset = ds.dataset([str(p) for p in paths], schema=expected, format="parquet")
+        dataset = ds.dataset([str(p) for p in paths], schema=schemas[0], format="parquet")
         for fragment in dataset.get_fragments():  # the footers: every file has the columns
-            if not fragment.physical_schema.remove_metadata().equals(expected):
+            if not any(fragment.physical_schema.remove_metadata().equals(x) for x in schemas):
                 return None
         table = dataset.to_table()
     except Exception:
         return None
-    rows: list[dict[str, Any]] = table.to_pylist()
+    rows: list[dict[str, Any]] = _replan_default(table.to_pylist())
     names = {f"part-{r['run_id']}.parquet" for r in rows if r["run_id"]}
     if len(rows) != len(paths) or names != {p.name for p in paths}:
         return None
