@@ -20,7 +20,7 @@ import abc
 import copy
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -124,10 +124,7 @@ class Fapa(abc.ABC):
         Raises:
             PlanError: the plans do not match.
         """
-        t0 = time.perf_counter()
-        problem = self.build(state, plan, candidate, t)
-        res = self._adapt(problem, t0, deadline)
-        return replace(res, solve_time=time.perf_counter() - t0)
+        return self._timed(self._adapt, (state, plan, candidate, t), deadline)
 
     def refine(
         self,
@@ -149,9 +146,18 @@ class Fapa(abc.ABC):
         Raises:
             PlanError: the plans do not match.
         """
+        return self._timed(self._refine, (state, plan, candidate, t), deadline)
+
+    def _timed(
+        self,
+        search: Callable[[FapaProblem, float, float], AdaptResult],
+        at: tuple[LipState, Plan, Plan, float],
+        deadline: float,
+    ) -> AdaptResult:
+        """``search`` of the problem built ``at`` (state, plan, candidate, t); its solve
+        time counts the build [s]."""
         t0 = time.perf_counter()
-        problem = self.build(state, plan, candidate, t)
-        res = self._refine(problem, t0, deadline)
+        res = search(self.build(*at), t0, deadline)
         return replace(res, solve_time=time.perf_counter() - t0)
 
     def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
