@@ -487,9 +487,9 @@ class _Walk:
         if rp is not None and (
             not res.found or (stale and rp.stale(new_plan, self.candidate, res.l))
         ):
-            replanned = self._replan(t, new_plan)
+            replanned = self._replan(t, state, new_plan, problem if new_plan is self.plan else None)
             if replanned is not None:
-                return self.mpc.build(state, replanned, t)
+                return replanned
         if new_plan is self.plan:
             return problem
         self.plan = new_plan
@@ -500,14 +500,28 @@ class _Walk:
             self.recorder.log_plan(t, new_plan, new_plan.executed(t), self.adapted)
         return self.mpc.build(state, new_plan, t)
 
-    def _replan(self, t: float, plan: Plan) -> Plan | None:
-        """A new candidate from the footstep being stepped to (None: none, or no replanner)."""
-        if self.replanner is None:
+    def _replan(
+        self, t: float, state: LipState, plan: Plan, problem: MpcProblem | None
+    ) -> MpcProblem | None:
+        """The IS-MPC problem on a new candidate from the footstep being stepped to.
+
+        None when there is no replanner or no new candidate, or when the new
+        candidate's problem is less feasible (a smaller margin of (9)) than
+        ``plan``'s (``problem``, or built here): a candidate planned from the
+        terrain alone must not replace a plan FAPA adapted to the state.
+        """
+        rp = self.replanner
+        if rp is None:
             return None
         tp = time.perf_counter()
-        out = self.replanner.replan(plan, t)
+        out = rp.replan(plan, t)
         self.split["planner"] = self.split.get("planner", 0.0) + time.perf_counter() - tp
         if out is None:
+            return None
+        replanned = self.mpc.build(state, out[0], t)
+        current = problem if problem is not None else self.mpc.build(state, plan, t)
+        if replanned.feasibility.margin < current.feasibility.margin:
+            rp.reject()
             return None
         self.plan = self.candidate = out[0]
         if self.keep_ticks:
@@ -516,7 +530,7 @@ class _Walk:
         if self.recorder is not None:
             self.recorder.log_replan(t, out[0], out[1])
             self.recorder.log_plan(t, out[0], out[0].executed(t))
-        return out[0]
+        return replanned
 
     def _record(
         self, k: int, t: float, problem: MpcProblem, result: MpcResult, support: str

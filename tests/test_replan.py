@@ -82,3 +82,39 @@ def test_a_replanning_budget_that_is_not_positive_is_refused_before_the_run():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InputError, match="replanning time limit must be positive"):
             run(RunConfig(replan_budget_ms=bad))
+
+
+def test_a_replanned_candidate_less_feasible_than_the_plan_in_use_is_not_taken(stairs, monkeypatch):
+    """The same forced failure, the planner's answer spoiled (its new footsteps 0.3 m to the
+    side): the loop keeps the plan it has, counts the rejection, and walks on."""
+    from fapa.planner.replan import Replanner
+
+    original, replan = AdaptationLoop.step, Replanner.replan
+    failed: list[float] = []
+
+    def failing_once(self, state, plan, candidate, t):
+        new, res = original(self, state, plan, candidate, t)
+        if 3.0 <= t and not failed:
+            failed.append(t)
+            return plan, dataclasses.replace(res, found=False, status="forced failure")
+        return new, res
+
+    def sideways(self, plan, t):
+        out = replan(self, plan, t)
+        if out is None:
+            return None
+        new, first = out
+        moved = [dataclasses.replace(f, y=f.y + 0.3) for f in new.steps[first:]]
+        return type(new)((*new.steps[:first], *moved), new.t_init), first
+
+    due = AdaptationLoop.due
+    monkeypatch.setattr(AdaptationLoop, "step", failing_once)
+    monkeypatch.setattr(AdaptationLoop, "due", lambda self, k, m: k == 300 or due(self, k, m))
+    monkeypatch.setattr(Replanner, "replan", sideways)
+    res = run(RunConfig(scene=str(stairs), plant="template", adapt="f-fapa"), keep_ticks=True)
+    s = res.summary
+    assert s["planner"]["rejected"] == 1 and s["planner"]["replans"] == 0
+    assert s["outcome"] == "completed", s["reason"]
+    # the candidate is the scene's still: no replanned plan was taken
+    _, planned = load_scene(str(stairs)).build(load_robot("template"))
+    assert res.candidate is not None and res.candidate.steps == planned.steps

@@ -61,6 +61,7 @@ class Replanner:
     params: ReplanParams = field(default_factory=ReplanParams)
     replans: int = 0
     failures: int = 0
+    rejected: int = 0
     solve_ms: list[float] = field(default_factory=list)
     _last: float = -np.inf
 
@@ -100,11 +101,17 @@ class Replanner:
         self.replans += 1
         return new, j + 2
 
+    def reject(self) -> None:
+        """The last replanned plan was not taken (less feasible than the plan in use)."""
+        self.replans -= 1
+        self.rejected += 1
+
     def summary(self) -> dict[str, object]:
         """The ``planner`` block of the run summary."""
         ms = np.asarray(self.solve_ms) if self.solve_ms else np.zeros(1)
         return {
             "replans": self.replans,
             "failures": self.failures,
+            "rejected": self.rejected,
             "solve_ms": {"mean": round(float(ms.mean()), 3), "max": round(float(ms.max()), 3)},
         }
