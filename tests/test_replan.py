@@ -48,9 +48,9 @@ def test_a_walk_scene_has_no_replanner():
     assert scene.replanner(world, robot) is None
 
 
-def test_replanning_triggers_on_a_fapa_failure_and_the_run_goes_on(stairs, monkeypatch):
-    """FAPA is made to fail once at 3 s: the loop replans and walks the new plan to the goal."""
-    original = AdaptationLoop.step
+def _fail_fapa_once_at_3s(monkeypatch):
+    """FAPA runs at tick 300 (t = 3 s) and its first result from then on is a failure."""
+    original, due = AdaptationLoop.step, AdaptationLoop.due
     failed: list[float] = []
 
     def failing_once(self, state, plan, candidate, t):
@@ -60,9 +60,13 @@ def test_replanning_triggers_on_a_fapa_failure_and_the_run_goes_on(stairs, monke
             return plan, dataclasses.replace(res, found=False, status="forced failure")
         return new, res
 
-    due = AdaptationLoop.due
     monkeypatch.setattr(AdaptationLoop, "step", failing_once)
     monkeypatch.setattr(AdaptationLoop, "due", lambda self, k, m: k == 300 or due(self, k, m))
+
+
+def test_replanning_triggers_on_a_fapa_failure_and_the_run_goes_on(stairs, monkeypatch):
+    """FAPA is made to fail once at 3 s: the loop replans and walks the new plan to the goal."""
+    _fail_fapa_once_at_3s(monkeypatch)
     config = RunConfig(scene=str(stairs), plant="template", adapt="f-fapa")
     res = run(config, keep_ticks=True)
     s = res.summary
@@ -89,15 +93,7 @@ def test_a_replanned_candidate_less_feasible_than_the_plan_in_use_is_not_taken(s
     side): the loop keeps the plan it has, counts the rejection, and walks on."""
     from fapa.planner.replan import Replanner
 
-    original, replan = AdaptationLoop.step, Replanner.replan
-    failed: list[float] = []
-
-    def failing_once(self, state, plan, candidate, t):
-        new, res = original(self, state, plan, candidate, t)
-        if 3.0 <= t and not failed:
-            failed.append(t)
-            return plan, dataclasses.replace(res, found=False, status="forced failure")
-        return new, res
+    replan = Replanner.replan
 
     def sideways(self, plan, t):
         out = replan(self, plan, t)
@@ -107,9 +103,7 @@ def test_a_replanned_candidate_less_feasible_than_the_plan_in_use_is_not_taken(s
         moved = [dataclasses.replace(f, y=f.y + 0.3) for f in new.steps[first:]]
         return type(new)((*new.steps[:first], *moved), new.t_init), first
 
-    due = AdaptationLoop.due
-    monkeypatch.setattr(AdaptationLoop, "step", failing_once)
-    monkeypatch.setattr(AdaptationLoop, "due", lambda self, k, m: k == 300 or due(self, k, m))
+    _fail_fapa_once_at_3s(monkeypatch)
     monkeypatch.setattr(Replanner, "replan", sideways)
     res = run(RunConfig(scene=str(stairs), plant="template", adapt="f-fapa"), keep_ticks=True)
     s = res.summary
