@@ -152,6 +152,8 @@ class Plan:
         object.__setattr__(self, "_widths", np.maximum(t_ds, 1e-12))
         object.__setattr__(self, "_moves", anchors[1:] - anchors[:-1])
         object.__setattr__(self, "_end", float(acc))
+        for name in ("_starts", "_t_ds", "_anchors", "_ds_ends", "_widths", "_moves"):
+            getattr(self, name).setflags(write=False)  # a plan may be shared (fapa.run.prepare)
 
     def __len__(self) -> int:
         return len(self.steps)

@@ -33,7 +33,7 @@ from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolve
 from fapa.plan import Plan
 from fapa.planner.replan import Replanner, ReplanParams
 from fapa.robot import RobotParams, available_robots, load_robot
-from fapa.scene import Scene, load_scene
+from fapa.scene import Scene, generated_world, load_scene
 from fapa.sim.plant import Command, Plant, make_plant
 from fapa.sim.push import Push
 from fapa.sim.sensors import SENSINGS, Sensing
@@ -234,8 +234,7 @@ def prepare(config: RunConfig) -> tuple[RobotParams, Scene, World, Plan]:
     """
     check_config(config)
     robot = resolve_robot(config)
-    scene = load_scene(config.scene)
-    world, plan = scene.build(robot)
+    scene, world, plan = _build_scene(str(config.scene), robot)
     end = config.duration if config.duration is not None else plan.duration
     for p in config.pushes:
         if p.t_end > end + 1e-9:
@@ -244,6 +243,31 @@ def prepare(config: RunConfig) -> tuple[RobotParams, Scene, World, Plan]:
                 f"{'' if config.duration is not None else ': the end of the plan'})"
             )
     return robot, scene, world, plan
+
+
+_GENERATED: dict[tuple[str, str], tuple[Scene, World, Plan]] = {}
+"""Generated worlds built in this process, per (``world:KIND:SEED``, robot name)."""
+GENERATED_KEEP = 8
+"""Generated worlds kept built: a sweep's worker runs each world many times."""
+
+
+def _build_scene(name: str, robot: RobotParams) -> tuple[Scene, World, Plan]:
+    """The scene, its world and its candidate plan for the robot.
+
+    A generated world is a function of its name, so its build (planning it
+    takes tens of milliseconds) is kept for the next run of the same world;
+    a scene file is read and built afresh, as it may have changed.
+    """
+    key = (name, robot.name)
+    if key in _GENERATED:
+        return _GENERATED[key]
+    scene = load_scene(name)
+    built = (scene, *scene.build(robot))
+    if generated_world(name) is not None:
+        if len(_GENERATED) >= GENERATED_KEEP:
+            del _GENERATED[next(iter(_GENERATED))]
+        _GENERATED[key] = built
+    return built
 
 
 def _atomic_write_text(path: Path, text: str) -> None:

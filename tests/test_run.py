@@ -110,3 +110,32 @@ def test_the_stairs_with_several_pushes_complete_with_v_fapa():
 def test_without_fapa_the_same_two_patches_push_is_not_survived():
     s = run(RunConfig(scene="two-patches", pushes=(parse_push("4.5:7.8:-2,-1,0"),))).summary
     assert s["outcome"] == "infeasible"
+
+
+def test_a_generated_world_is_built_once_per_process_and_its_runs_are_unchanged():
+    from fapa import run as run_module
+
+    name = "world:stairs-up:7"
+    run_module._GENERATED.pop((name, "talos"), None)
+    config = RunConfig(scene=name, plant="template", robot="talos", duration=3.0)
+    first = run(config).summary
+    _, _, _, plan = run_module.prepare(config)
+    assert run_module.prepare(config)[3] is plan  # kept, not planned again
+    second = run(config).summary
+    for key in ("outcome", "t_end", "steps_taken", "fapa", "mpc"):
+        a, b = first[key], second[key]
+        if isinstance(a, dict):
+            a = {k: v for k, v in a.items() if "ms" not in k}
+            b = {k: v for k, v in b.items() if "ms" not in k}
+        assert a == b
+    # a scene file is built afresh at every run (it may have changed on disk)
+    stairs = RunConfig(scene="stairs", plant="template", duration=0.1)
+    assert run_module.prepare(stairs)[3] is not run_module.prepare(stairs)[3]
+
+
+def test_a_plan_cannot_be_changed_in_place():
+    from fapa.run import prepare
+
+    _, _, _, plan = prepare(RunConfig(scene="stairs", plant="template"))
+    with pytest.raises(ValueError, match="read-only"):
+        plan._anchors[0, 0] = 1.0  # the moving box's anchors, shared by every run of the plan
