@@ -217,10 +217,11 @@ class StateEstimator:
         total = float(weights.sum())
         if total <= 0.0:
             return
-        pos = sum(
-            w * (a - s) for w, a, s in zip(weights, self._anchors, soles, strict=True) if w > 0
-        )
-        vel = -sum(w * v for w, v in zip(weights, vels, strict=True) if w > 0)
+        pos, vel = np.zeros(3), np.zeros(3)
+        for w, a, s, v in zip(weights, self._anchors, soles, vels, strict=True):
+            if w > 0:
+                pos = pos + w * (a - s)
+                vel = vel - w * v
         self._base.update(0, pos / total, p.odometry_position_noise**2)
         self._base.update(1, vel / total, p.odometry_velocity_noise**2)
 
