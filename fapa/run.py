@@ -19,7 +19,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -323,72 +323,155 @@ def _run(
     keep_ticks: bool,
     on_tick: Callable[[TickRecord], None] | None,
 ) -> RunResult:
-    robot, scene, world, plan = prepare(config)
-    params = MpcParams.for_robot(robot)
-    adaptation = (
-        AdaptationLoop.create(
-            robot, world, params, config.adapt, config.fapa_solver, plan, config.fapa_budget_ms
-        )
-        if config.adapt != "none"
-        else None
-    )
-    recorder = None
-    if config.rrd is not None or config.connect is not None:
-        from fapa.viz import RunRecorder  # rerun only when a recording is asked for
+    session = Session.start(config, keep_ticks, on_tick)
+    session.advance()
+    return session.finish()
 
-        recorder = RunRecorder(
-            None if config.rrd is None else Path(config.rrd),
-            connect=config.connect,
-            foot_length=robot.foot_length,
-            foot_width=robot.foot_width,
+
+class Session:
+    """A run in progress: built by :meth:`start`, ticked by :meth:`advance`, ended by
+    :meth:`finish` (what :func:`run` does in one go).
+
+    A session stopped before its pushes act can be continued with other pushes
+    (:meth:`set_pushes`): the ticks before them do not depend on them
+    (:mod:`fapa.sweep.prefix` shares them between the runs of a sweep).
+    """
+
+    def __init__(
+        self,
+        config: RunConfig,
+        robot: RobotParams,
+        scene: Scene,
+        world: World,
+        plan: Plan,
+        walk: _Walk,
+    ) -> None:
+        self.config, self.robot, self.scene, self.world, self.walk = (
+            config,
+            robot,
+            scene,
+            world,
+            walk,
         )
-        recorder.log_world(world)
-        recorder.log_candidate_plan(plan)
-    plant = make_plant(
-        config.plant, robot, scene, plan, config.pushes, params.eta, config.sensing, config.seed
-    )
-    if recorder is not None:
-        meshes = plant.meshes()
-        if meshes:
-            recorder.log_robot_meshes(meshes)
-    walk = _Walk(config, robot, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
-    if config.replan and adaptation is not None:
-        replan = ReplanParams(time_limit=config.replan_budget_ms / 1e3)
-        walk.replanner = scene.replanner(world, robot, replan)
-    end_time = config.duration if config.duration is not None else plan.duration
-    n_ticks = math.floor(end_time / params.dt + 1e-9)
-    wall0 = time.perf_counter()
-    t = 0.0
-    try:
-        for k in range(n_ticks):
-            t = k * params.dt
-            if not walk.tick(k, t):
-                break
-        else:  # no break: the run lasted its whole duration
-            t = n_ticks * params.dt
-            off = walk.plant.off_plan(walk.plan) if t >= plan.duration - 1e-9 else None
-            if off is not None:
-                walk.outcome, walk.reason = "off-plan", f"at the end of the plan {off}"
-    except FapaError as exc:
-        walk.outcome, walk.reason = "error", f"{type(exc).__name__}: {exc}"
-        log.debug("run failed", exc_info=True)
-    except Exception as exc:  # an internal failure is a recorded outcome, not a traceback
-        walk.outcome, walk.reason = "error", f"internal error: {type(exc).__name__}: {exc}"
-        log.debug("run failed", exc_info=True)
-    wall = time.perf_counter() - wall0
-    summary = _summary(config, scene.name, robot, walk, t, wall)
-    if recorder is not None:
-        summary.update(close_recording(recorder, config))
-    if config.summary is not None:
-        write_summary(Path(config.summary), summary)
-    return RunResult(
-        summary=summary,
-        ticks=walk.ticks,
-        overrides=walk.overrides,
-        plan=walk.plan,
-        candidate=walk.candidate,
-        world=world,
-    )
+        self.plan = plan
+        """The candidate plan the run started with."""
+        end_time = config.duration if config.duration is not None else plan.duration
+        self.n_ticks = math.floor(end_time / walk.params.dt + 1e-9)
+        """Ticks of the whole run."""
+        self.k = 0
+        """The next tick."""
+        self.t = 0.0
+        """Time reached [s]."""
+        self.ended = False
+        """The run has ended (an outcome other than running to the next tick)."""
+        self.wall = 0.0
+        """Wall time of the ticks so far [s]."""
+
+    @classmethod
+    def start(
+        cls,
+        config: RunConfig,
+        keep_ticks: bool = False,
+        on_tick: Callable[[TickRecord], None] | None = None,
+    ) -> Session:
+        """Check and build a run (:func:`prepare`), its plant, adaptation and recording."""
+        robot, scene, world, plan = prepare(config)
+        params = MpcParams.for_robot(robot)
+        adaptation = (
+            AdaptationLoop.create(
+                robot, world, params, config.adapt, config.fapa_solver, plan, config.fapa_budget_ms
+            )
+            if config.adapt != "none"
+            else None
+        )
+        recorder = None
+        if config.rrd is not None or config.connect is not None:
+            from fapa.viz import RunRecorder  # rerun only when a recording is asked for
+
+            recorder = RunRecorder(
+                None if config.rrd is None else Path(config.rrd),
+                connect=config.connect,
+                foot_length=robot.foot_length,
+                foot_width=robot.foot_width,
+            )
+            recorder.log_world(world)
+            recorder.log_candidate_plan(plan)
+        plant = make_plant(
+            config.plant, robot, scene, plan, config.pushes, params.eta, config.sensing, config.seed
+        )
+        if recorder is not None:
+            meshes = plant.meshes()
+            if meshes:
+                recorder.log_robot_meshes(meshes)
+        walk = _Walk(config, robot, params, plan, plant, adaptation, recorder, keep_ticks, on_tick)
+        if config.replan and adaptation is not None:
+            replan = ReplanParams(time_limit=config.replan_budget_ms / 1e3)
+            walk.replanner = scene.replanner(world, robot, replan)
+        return cls(config, robot, scene, world, plan, walk)
+
+    def set_pushes(self, pushes: tuple[Push, ...]) -> None:
+        """Replace the run's pushes by ``pushes``; none may start before the next tick.
+
+        Raises:
+            InputError: a push that starts before the next tick, or ends after
+                the run does.
+        """
+        walk, dt = self.walk, self.walk.params.dt
+        for p in pushes:
+            if p.t < self.k * dt - 1e-9 or p.t_end > self.n_ticks * dt + 1e-9:
+                raise InputError(
+                    f"push {p.spec()} does not lie between the next tick "
+                    f"({self.k * dt:g} s) and the end of the run ({self.n_ticks * dt:g} s)"
+                )
+        self.config = walk.config = replace(self.config, pushes=pushes)
+        walk.push_dv = [np.zeros(3) for _ in pushes]
+        walk.plant.set_pushes(pushes)
+
+    def advance(self, until: int | None = None) -> None:
+        """Run the ticks up to ``until`` (default: the end); a failure is a recorded outcome."""
+        walk, dt = self.walk, self.walk.params.dt
+        stop = self.n_ticks if until is None else min(until, self.n_ticks)
+        wall0 = time.perf_counter()
+        try:
+            while not self.ended and self.k < stop:
+                self.t = self.k * dt
+                if not walk.tick(self.k, self.t):
+                    self.ended = True
+                    break
+                self.k += 1
+            if not self.ended and self.k == self.n_ticks:  # the run lasted its whole duration
+                self.ended = True
+                self.t = self.n_ticks * dt
+                done = self.t >= self.plan.duration - 1e-9
+                off = walk.plant.off_plan(walk.plan) if done else None
+                if off is not None:
+                    walk.outcome, walk.reason = "off-plan", f"at the end of the plan {off}"
+        except FapaError as exc:
+            self.ended = True
+            walk.outcome, walk.reason = "error", f"{type(exc).__name__}: {exc}"
+            log.debug("run failed", exc_info=True)
+        except Exception as exc:  # an internal failure is a recorded outcome, not a traceback
+            self.ended = True
+            walk.outcome, walk.reason = "error", f"internal error: {type(exc).__name__}: {exc}"
+            log.debug("run failed", exc_info=True)
+        self.wall += time.perf_counter() - wall0
+
+    def finish(self) -> RunResult:
+        """The summary (written when the config asks), the recording closed, the result."""
+        walk, config = self.walk, self.config
+        summary = _summary(config, self.scene.name, self.robot, walk, self.t, self.wall)
+        if walk.recorder is not None:
+            summary.update(close_recording(walk.recorder, config))
+        if config.summary is not None:
+            write_summary(Path(config.summary), summary)
+        return RunResult(
+            summary=summary,
+            ticks=walk.ticks,
+            overrides=walk.overrides,
+            plan=walk.plan,
+            candidate=walk.candidate,
+            world=self.world,
+        )
 
 
 def close_recording(recorder: Any, config: RunConfig) -> dict[str, Any]:

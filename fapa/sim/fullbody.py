@@ -489,6 +489,10 @@ class FullBodyPlant:
         self._pushes.append(_PushState(push))
         return push
 
+    def clear_pushes(self) -> None:
+        """Forget every push scheduled by :meth:`apply_push`."""
+        self._pushes = []
+
     def delivered_impulse(self) -> list[tuple[ForcePush, np.ndarray]]:
         """Each scheduled push with the impulse actually applied so far [N s]."""
         return [(s.push, s.delivered.copy()) for s in self._pushes]

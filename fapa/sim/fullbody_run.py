@@ -95,8 +95,7 @@ class FullBodyRunPlant:
             seed=seed,
         )
         self.mass = self.plant.mass
-        for p in pushes:
-            self.plant.apply_push((self.mass * p.acceleration).tolist(), p.t, p.duration)
+        self.set_pushes(pushes)
         self.clearance = SwingClearance(blocks, robot.foot_length, robot.foot_width, clearance)
         self._mesh_bodies = sorted({m.body for m in mjcf.visual_meshes(self.plant.model)})
         self._errors: dict[str, float] = {}
@@ -112,6 +111,11 @@ class FullBodyRunPlant:
     def pushed_velocity(self) -> np.ndarray:
         """The estimator's CoM velocity change of the last tick beyond contacts and gravity."""
         return self.plant.estimator.last_unexplained.copy()
+
+    def set_pushes(self, pushes: tuple[Push, ...]) -> None:
+        self.plant.clear_pushes()
+        for p in pushes:
+            self.plant.apply_push((self.mass * p.acceleration).tolist(), p.t, p.duration)
 
     def stabilizer(self, eta: float, dt: float) -> Stabilizer:
         return DcmStabilizer(eta, stabilizer_gains(self.robot.extra, self.robot.name), dt)

@@ -64,6 +64,10 @@ class Plant(Protocol):
         """Advance the plant by dt [s]."""
         ...
 
+    def set_pushes(self, pushes: tuple[Push, ...]) -> None:
+        """Replace the run's pushes (none of either may have started)."""
+        ...
+
     def failure(self) -> str | None:
         """Why the robot fell, if it did."""
         ...

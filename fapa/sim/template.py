@@ -83,6 +83,9 @@ class TemplateRunPlant:
             (push.acceleration * push.overlap(p.t - dt, p.t) for push in p.pushes), np.zeros(3)
         )
 
+    def set_pushes(self, pushes: tuple[Push, ...]) -> None:
+        self.plant.pushes = tuple(pushes)
+
     def step(self, command: Command, dt: float) -> None:
         self._last_dt = dt
         p = self.plant

@@ -48,10 +48,11 @@ Submit = Callable[[Task], "Future[Any]"]
 
 
 def default_runner(config: RunConfig) -> dict[str, Any]:
-    """The case runner of the CLI: :func:`fapa.run.run`; returns the run summary."""
-    from fapa.run import run
+    """The case runner of the CLI: the run's summary, continued from the ticks before
+    its push where a worker shares them (:mod:`fapa.sweep.prefix`)."""
+    from fapa.sweep.prefix import run_summary
 
-    return run(config).summary
+    return run_summary(config)
 
 
 class CaseProgress:

@@ -123,6 +123,9 @@ def serve() -> None:
     )
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     import fapa.run  # noqa: F401  (loaded once, before the first run is timed)
+    from fapa.sweep import prefix
+
+    prefix.ENABLED = True  # one thread here (the watcher only sleeps): fork is safe
 
     while True:
         try:
