@@ -19,7 +19,7 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fapa.adaptation import SOLVERS, make_fapa
+from fapa.adaptation import SOLVERS, AdaptInput, make_fapa
 from fapa.mpc import LipState, MpcParams
 from fapa.plan import Plan
 from fapa.robot import load_robot
@@ -83,7 +83,7 @@ def main() -> None:
                 fapa.prepare(plan)
                 subset = cases[scene][: args.bonmin_cases if solver == "bonmin" else None]
                 for t, st in subset:
-                    res = fapa.adapt(st, plan, plan, t)
+                    res = fapa.adapt(AdaptInput(st, plan, plan, t))
                     times.append(res.solve_time)
                     found.append(res.found)
             print(line(f"{mode} {solver}", times, found))

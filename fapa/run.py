@@ -27,7 +27,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fapa import atomic, checks
-from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop
+from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop, AdaptInput
 from fapa.errors import FapaError, InputError
 from fapa.mpc import IsMpc, LipState, MpcParams, MpcProblem, MpcResult, MpcSolver
 from fapa.plan import Plan
@@ -502,7 +502,7 @@ class _Walk:
         if fapa is None or not fapa.due(k, problem.feasibility.margin):
             return problem
         tf = time.perf_counter()
-        new_plan, res = fapa.step(state, self.plan, self.candidate, t)
+        new_plan, res = fapa.step(AdaptInput(state, self.plan, self.candidate, t))
         self.split["fapa"] += time.perf_counter() - tf
         if self.recorder is not None:
             self.recorder.log_fapa(t, res.solve_time * 1e3, res.found, new_plan is not self.plan)

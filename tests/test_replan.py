@@ -53,11 +53,11 @@ def _fail_fapa_once_at_3s(monkeypatch):
     original, due = AdaptationLoop.step, AdaptationLoop.due
     failed: list[float] = []
 
-    def failing_once(self, state, plan, candidate, t):
-        new, res = original(self, state, plan, candidate, t)
-        if 3.0 <= t and not failed:
-            failed.append(t)
-            return plan, dataclasses.replace(res, found=False, status="forced failure")
+    def failing_once(self, at):
+        new, res = original(self, at)
+        if 3.0 <= at.t and not failed:
+            failed.append(at.t)
+            return at.plan, dataclasses.replace(res, found=False, status="forced failure")
         return new, res
 
     monkeypatch.setattr(AdaptationLoop, "step", failing_once)

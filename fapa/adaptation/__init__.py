@@ -28,7 +28,7 @@ from fapa.adaptation.factory import make_fapa
 from fapa.adaptation.ffapa import FFapa
 from fapa.adaptation.loop import DEFAULT_BUDGET_MS, AdaptationLoop
 from fapa.adaptation.names import MODES, SOLVERS, FFapaSolver, Mode, VFapaSolver
-from fapa.adaptation.problem import FIELDS, AdaptResult, FapaParams, FapaProblem
+from fapa.adaptation.problem import FIELDS, AdaptInput, AdaptResult, FapaParams, FapaProblem
 from fapa.adaptation.strategy import Fapa
 from fapa.adaptation.transition import transition_weight
 from fapa.adaptation.vfapa import VFapa, VFapaSearch
@@ -38,6 +38,7 @@ __all__ = [
     "FIELDS",
     "MODES",
     "SOLVERS",
+    "AdaptInput",
     "AdaptResult",
     "AdaptationLoop",
     "FFapa",

@@ -14,7 +14,18 @@ from dataclasses import replace
 import numpy as np
 
 from fapa.adaptation.geometry import Geometry
-from fapa.adaptation.problem import DS, SS, TH, FapaParams, FapaProblem, X, Y, Z, footstep_values
+from fapa.adaptation.problem import (
+    DS,
+    SS,
+    TH,
+    AdaptInput,
+    FapaParams,
+    FapaProblem,
+    X,
+    Y,
+    Z,
+    footstep_values,
+)
 from fapa.adaptation.transition import SumWeights
 from fapa.errors import InputError, PlanError
 from fapa.mpc import LipState, MpcParams, frame_state
@@ -134,15 +145,13 @@ class ProblemBuilder:
 
     def build(
         self,
-        state: LipState,
-        plan: Plan,
-        candidate: Plan,
-        t: float,
+        at: AdaptInput,
         params: FapaParams,
         free_heights: bool,
         patches: Sequence[int] | None = None,
     ) -> FapaProblem:
-        """The problem at time t [s]; ``free_heights``: (14)'s heights left to big-M (17)."""
+        """The problem of an adaptation; ``free_heights``: (14)'s heights left to big-M (17)."""
+        state, plan, candidate, t = at.state, at.plan, at.candidate, at.t
         check_plans(plan, candidate)
         mp, b, geo = self.mpc_params, self.bounds, self.geometry
         n_steps = len(plan.steps)

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from fapa.adaptation.factory import make_fapa
-from fapa.adaptation.problem import AdaptResult
+from fapa.adaptation.problem import AdaptInput, AdaptResult
 from fapa.adaptation.strategy import Fapa
 from fapa.errors import InputError
-from fapa.mpc import LipState, MpcParams
+from fapa.mpc import MpcParams
 from fapa.plan import Plan
 from fapa.robot import RobotParams
 from fapa.world import World
@@ -161,10 +161,9 @@ class AdaptationLoop:
             return tick != self._last_tick and not held
         return scheduled and (self._differs or margin < 5 * self.margin_trigger)
 
-    def step(
-        self, state: LipState, plan: Plan, candidate: Plan, t: float
-    ) -> tuple[Plan, AdaptResult]:
+    def step(self, at: AdaptInput) -> tuple[Plan, AdaptResult]:
         """Run FAPA; the plan to use (overridden when adapted) and the result."""
+        plan, candidate, t = at.plan, at.candidate, at.t
         self._last_tick = self._tick
         t0 = time.perf_counter()
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
@@ -173,10 +172,10 @@ class AdaptationLoop:
         res, solve_time, nlp = None, 0.0, 0
         scheduled = self._tick % self.period == 0
         if scheduled and self._settled == l and self._margin >= self.margin_trigger:
-            res = robust.refine(state, plan, candidate, t, deadline=end)
+            res = robust.refine(at, deadline=end)
             solve_time, nlp = res.solve_time, res.solves
         if res is None or not res.found:
-            res, more_time, more = self._search(robust, state, plan, candidate, t, t0)
+            res, more_time, more = self._search(robust, at, t0)
             solve_time, nlp = solve_time + more_time, nlp + more
             # settled: a complete search at this footstep found a robust plan
             settled = res.found and res.complete and not self._on_edge
@@ -197,18 +196,16 @@ class AdaptationLoop:
         self._differs = new.subplan(l, self.horizon) != candidate.subplan(l, self.horizon)
         return new, res
 
-    def _search(
-        self, robust: Fapa, state: LipState, plan: Plan, candidate: Plan, t: float, t0: float
-    ) -> tuple[AdaptResult, float, int]:
+    def _search(self, robust: Fapa, at: AdaptInput, t0: float) -> tuple[AdaptResult, float, int]:
         """The searches of a run: the robust one, then if it found nothing the ε-margin one;
         the result, their time [s] and NLP solves."""
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
         deadline = t0 + self.robust_share * self.budget
-        res = robust.adapt(state, plan, candidate, t, deadline=deadline)
+        res = robust.adapt(at, deadline=deadline)
         solve_time, nlp = res.solve_time, res.solves
         self._on_edge = not res.found
         if not res.found:
-            res = self.fapa.adapt(state, plan, candidate, t, deadline=end)
+            res = self.fapa.adapt(at, deadline=end)
             solve_time += res.solve_time
             nlp += res.solves
         return res, solve_time, nlp

@@ -1,4 +1,4 @@
-"""FAPA's parameters, one adaptation's problem data and its result."""
+"""FAPA's parameters, one adaptation's input, its problem data and its result."""
 
 from __future__ import annotations
 
@@ -72,6 +72,23 @@ class FapaParams:
     def weights(self) -> np.ndarray:
         """(6,) weights in the order of :data:`FIELDS`."""
         return np.array([self.w_x, self.w_y, self.w_z, self.w_theta, self.w_ds, self.w_ss])
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptInput:
+    """What one adaptation at t_k starts from.
+
+    Attributes:
+        state: measured LIP state (world frame).
+        plan: the current plan (after previous overrides).
+        candidate: the candidate plan (same footstep count and sides).
+        t: time t_k [s].
+    """
+
+    state: LipState
+    plan: Plan
+    candidate: Plan
+    t: float
 
 
 @dataclass(frozen=True, eq=False)

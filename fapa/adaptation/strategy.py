@@ -31,11 +31,17 @@ from fapa.adaptation.build import ProblemBuilder, nlp_sizes
 from fapa.adaptation.check import Checker
 from fapa.adaptation.geometry import Geometry
 from fapa.adaptation.names import Formulation, Mode, NlpSolver
-from fapa.adaptation.problem import AdaptResult, FapaParams, FapaProblem, footstep_values
+from fapa.adaptation.problem import (
+    AdaptInput,
+    AdaptResult,
+    FapaParams,
+    FapaProblem,
+    footstep_values,
+)
 from fapa.adaptation.solvers import NlpLibrary
 from fapa.adaptation.transition import SumWeights
 from fapa.errors import InputError
-from fapa.mpc import LipState, MpcParams
+from fapa.mpc import MpcParams
 from fapa.plan import Footstep, Plan
 from fapa.robot import RobotParams
 from fapa.world import World
@@ -107,34 +113,20 @@ class Fapa(abc.ABC):
 
     # ------------------------------------------------------------------ interface
 
-    def adapt(
-        self,
-        state: LipState,
-        plan: Plan,
-        candidate: Plan,
-        t: float,
-        deadline: float = math.inf,
-    ) -> AdaptResult:
-        """Adapt the subplan at time t [s]; never raises on solver failure.
+    def adapt(self, at: AdaptInput, deadline: float = math.inf) -> AdaptResult:
+        """Adapt the subplan at t_k; never raises on solver failure.
 
         Args:
-            state, plan, candidate, t: as for :meth:`build`.
+            at: the measured state, the current and candidate plans, and t_k.
             deadline: no NLP solve starts after this ``time.perf_counter()`` [s].
 
         Raises:
             PlanError: the plans do not match.
         """
-        return self._timed(self._adapt, (state, plan, candidate, t), deadline)
+        return self._timed(self._adapt, at, deadline)
 
-    def refine(
-        self,
-        state: LipState,
-        plan: Plan,
-        candidate: Plan,
-        t: float,
-        deadline: float = math.inf,
-    ) -> AdaptResult:
-        """Adapt the subplan at time t [s] on the current plan's patches or the candidate's;
+    def refine(self, at: AdaptInput, deadline: float = math.inf) -> AdaptResult:
+        """Adapt the subplan at t_k on the current plan's patches or the candidate's;
         never raises on solver failure.
 
         The F-FAPA solves of those (at most) two assignments (:meth:`solve`,
@@ -146,18 +138,17 @@ class Fapa(abc.ABC):
         Raises:
             PlanError: the plans do not match.
         """
-        return self._timed(self._refine, (state, plan, candidate, t), deadline)
+        return self._timed(self._refine, at, deadline)
 
     def _timed(
         self,
         search: Callable[[FapaProblem, float, float], AdaptResult],
-        at: tuple[LipState, Plan, Plan, float],
+        at: AdaptInput,
         deadline: float,
     ) -> AdaptResult:
-        """``search`` of the problem built ``at`` (state, plan, candidate, t); its solve
-        time counts the build [s]."""
+        """``search`` of the problem built ``at``; its solve time counts the build [s]."""
         t0 = time.perf_counter()
-        res = search(self.build(*at), t0, deadline)
+        res = search(self.build(at), t0, deadline)
         return replace(res, solve_time=time.perf_counter() - t0)
 
     def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
@@ -208,30 +199,18 @@ class Fapa(abc.ABC):
         """The (formulation, NLP solver) pairs the strategy uses."""
         return tuple(("fixed", name) for name in self.attempts)
 
-    def build(
-        self,
-        state: LipState,
-        plan: Plan,
-        candidate: Plan,
-        t: float,
-        patches: Sequence[int] | None = None,
-    ) -> FapaProblem:
-        """The NLP data of the adaptation at time t [s] (no solve).
+    def build(self, at: AdaptInput, patches: Sequence[int] | None = None) -> FapaProblem:
+        """The NLP data of the adaptation ``at`` (no solve).
 
         Args:
-            state: measured LIP state (world frame).
-            plan: the current plan (after previous overrides).
-            candidate: the candidate plan (same footstep count and sides).
-            t: time t_k [s].
+            at: the measured state, the current and candidate plans, and t_k.
             patches: patch of each footstep l+1 .. l+F' (default: the patches of
                 the candidate footsteps; a footstep fixed by (20) keeps its own).
 
         Raises:
             PlanError: the plans do not match.
         """
-        return self.builder.build(
-            state, plan, candidate, t, self.params, self.free_heights, patches
-        )
+        return self.builder.build(at, self.params, self.free_heights, patches)
 
     def with_patches(self, problem: FapaProblem, patches: Sequence[int]) -> FapaProblem:
         """The same adaptation with footsteps l+1 .. l+F' assigned to other patches."""

@@ -9,7 +9,7 @@ import numpy as np
 import proxsuite
 from helpers import nominal_states
 
-from fapa.adaptation import AdaptResult
+from fapa.adaptation import AdaptInput, AdaptResult
 from fapa.mpc import LipState, MpcParams, build_problem, hessian, stability_row
 from fapa.plan import Plan
 
@@ -35,6 +35,11 @@ class Case:
     plan: Plan
     candidate: Plan
     kick: float
+
+    @property
+    def at(self) -> AdaptInput:
+        """The adaptation's input at this state."""
+        return AdaptInput(self.state, self.plan, self.candidate, self.t)
 
 
 def kicked(rng, scene, scenes, params, vmax=0.3, t_lo=1.0, t_hi=None) -> Case:

@@ -53,10 +53,10 @@ def pushed(template, scenes, params, solvers):
         fapa = solvers[scene]["f-fapa"]
         for _ in range(60):
             case = kicked(rng, scene, scenes, params)
-            res = fapa.adapt(case.state, case.plan, case.candidate, case.t)
+            res = fapa.adapt(case.at)
             out.append((case, res))
             if res.found and res.adapted and rng.uniform() < 0.5:
                 nxt = later(rng, case, res, scenes, params)
                 if nxt is not None:
-                    out.append((nxt, fapa.adapt(nxt.state, nxt.plan, nxt.candidate, nxt.t)))
+                    out.append((nxt, fapa.adapt(nxt.at)))
     return out

@@ -21,8 +21,8 @@ def test_v_fapa_enumeration_and_bonmin_agree_on_the_assignment_and_the_cost(
         enum = solvers[scene]["v-fapa"]
         for _ in range(count):
             case = kicked(rng, scene, scenes, params, vmax=0.3, t_lo=2.5, t_hi=6.5)
-            a = enum.adapt(case.state, case.plan, case.candidate, case.t)
-            b = bonmin.adapt(case.state, case.plan, case.candidate, case.t)
+            a = enum.adapt(case.at)
+            b = bonmin.adapt(case.at)
             assert a.found == b.found, (a.status, b.status)
             if a.found:
                 assert a.patches == b.patches, (a.status, b.status)

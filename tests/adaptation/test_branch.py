@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from helpers import nominal_states
 
-from fapa.adaptation import VFapaBranch, make_fapa
+from fapa.adaptation import AdaptInput, VFapaBranch, make_fapa
 from fapa.adaptation import solve as nlp_solve
 from fapa.adaptation.check import Checker
 from fapa.adaptation.strategy import BUDGET_SPENT
@@ -46,8 +46,8 @@ def test_on_small_worlds_it_finds_the_enumerations_assignment_and_cost(
         assert isinstance(branch, VFapaBranch)
         for _ in range(30):
             case = kicked(rng, scene, scenes, params, vmax=0.35)
-            a = enum.adapt(case.state, case.plan, case.candidate, case.t)
-            _agree(a, branch.adapt(case.state, case.plan, case.candidate, case.t))
+            a = enum.adapt(case.at)
+            _agree(a, branch.adapt(case.at))
             compared += 1
             cand = case.candidate.steps[a.l + 1 : a.l + len(a.subplan)]
             changed += a.found and a.patches != tuple(
@@ -58,8 +58,8 @@ def test_on_small_worlds_it_finds_the_enumerations_assignment_and_cost(
                 nxt = later(rng, case, a, scenes, params)
                 if nxt is not None:
                     _agree(
-                        enum.adapt(nxt.state, nxt.plan, nxt.candidate, nxt.t),
-                        branch.adapt(nxt.state, nxt.plan, nxt.candidate, nxt.t),
+                        enum.adapt(nxt.at),
+                        branch.adapt(nxt.at),
                     )
                     adapted_plans += 1
     assert compared == 60 and adapted_plans >= 10
@@ -81,8 +81,8 @@ def test_on_stepping_stones_it_agrees_with_the_enumeration_with_fewer_solves(
                 t, st = traj[k]
                 dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
                 state = LipState(st.com, st.com_velocity + dv, st.zmp)
-                a = enum.adapt(state, plan, plan, t)
-                b = branch.adapt(state, plan, plan, t)
+                a = enum.adapt(AdaptInput(state, plan, plan, t))
+                b = branch.adapt(AdaptInput(state, plan, plan, t))
                 _agree(a, b)
                 solves["enum"] += a.solves
                 solves["branch"] += b.solves
@@ -136,7 +136,7 @@ def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_lat
     t, st = traj[451]
     state = LipState(st.com, st.com_velocity + 0.16 * PUSH, st.zmp)
     clock = _Clock(monkeypatch)
-    full = branch.adapt(state, plan, plan, t)
+    full = branch.adapt(AdaptInput(state, plan, plan, t))
     assert full.found and full.solves >= 6, full.status  # a search of several solves
     assert full.complete
     longest = max(b - a for a, b in clock.solves)
@@ -146,7 +146,7 @@ def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_lat
         clock.checks.clear()
         t0 = time.perf_counter()
         deadline = t0 + share * full.solve_time
-        res = branch.adapt(state, plan, plan, t, deadline=deadline)
+        res = branch.adapt(AdaptInput(state, plan, plan, t), deadline=deadline)
         end = time.perf_counter()
         assert all(a < deadline for a, _ in clock.solves)  # no NLP solve starts late
         assert res.solves <= len(clock.solves)
@@ -184,7 +184,7 @@ def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, para
     checked = 0
     for k in (451, 520, 650, 700):
         t, st = traj[k]
-        problem = branch.build(st, plan, plan, t)
+        problem = branch.build(AdaptInput(st, plan, plan, t))
         reach = branch.reach.filter(problem, branch.options(problem))
         s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
         for _ in range(10):
@@ -208,7 +208,7 @@ def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
     reused = 0
     for k in (451, 520, 650, 700, 760):
         t, st = traj[k]
-        problem = branch.build(st, plan, plan, t)
+        problem = branch.build(AdaptInput(st, plan, plan, t))
         reach = branch.reach.filter(problem, branch.options(problem))
         s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
         root = branch._relax(s, _Node(0.0, 0, 0, 0.0, ()), s.forward(()))
@@ -234,19 +234,19 @@ def test_refine_solves_the_current_and_the_candidates_patches_and_no_others(
     branch = make_fapa(template, world, params, "v-fapa", "default")
     t, st = traj[451]
     state = LipState(st.com, st.com_velocity + 0.16 * PUSH, st.zmp)
-    first = branch.adapt(state, plan, plan, t)
+    first = branch.adapt(AdaptInput(state, plan, plan, t))
     assert first.found, first.status
     new = plan.override(first.l, first.subplan)
-    home = enum.build(state, new, plan, t).patches
+    home = enum.build(AdaptInput(state, new, plan, t)).patches
     assert first.patches != home  # the push moved footsteps to other stones
     later_t, later_st = traj[461]
     calm = LipState(later_st.com, later_st.com_velocity + 0.1 * PUSH, later_st.zmp)
     for fapa in (enum, branch):
-        full = fapa.adapt(calm, new, plan, later_t)
-        res = fapa.refine(calm, new, plan, later_t)
+        full = fapa.adapt(AdaptInput(calm, new, plan, later_t))
+        res = fapa.refine(AdaptInput(calm, new, plan, later_t))
         assert res.found and res.patches in (first.patches, home), res.status
         assert res.cost >= full.cost - 1e-6 * max(1.0, full.cost)  # no better than a search
         assert res.solves <= 2 * (1 + 1 + 2)  # two assignments, their retries
         assert proxsuite_feasible(calm, new.override(res.l, res.subplan), later_t, params)
-        late = fapa.refine(calm, new, plan, later_t, deadline=time.perf_counter() - 1.0)
+        late = fapa.refine(AdaptInput(calm, new, plan, later_t), deadline=time.perf_counter() - 1.0)
         assert not late.found and BUDGET_SPENT in late.status

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from fapa.adaptation import AdaptInput
 from fapa.adaptation.problem import DS, SS, X, Z
 from fapa.errors import InputError, PlanError
 from fapa.plan import Plan
@@ -16,7 +17,7 @@ def test_plans_that_do_not_match_the_candidate_are_refused(scenes, params, solve
     t, st = nominal("empty", plan, params)[300]
     shorter = Plan(plan.steps[:-1], plan.t_init)
     with pytest.raises(PlanError, match="footsteps"):
-        solvers["empty"]["f-fapa"].adapt(st, plan, shorter, t)
+        solvers["empty"]["f-fapa"].adapt(AdaptInput(st, plan, shorter, t))
 
 
 def test_the_current_footstep_is_fixed_and_the_timings_bounded(template, scenes, params, solvers):
@@ -24,7 +25,7 @@ def test_the_current_footstep_is_fixed_and_the_timings_bounded(template, scenes,
     b = template.bounds
     for k in (120, 205, 333, 450):
         t, st = nominal("two-patches", plan, params)[k]
-        problem = solvers["two-patches"]["f-fapa"].build(st, plan, plan, t)
+        problem = solvers["two-patches"]["f-fapa"].build(AdaptInput(st, plan, plan, t))
         n = problem.n
         assert n == min(3, len(plan.steps) - 1 - problem.l) + 1
         for c in (X, X + 1, Z, Z + 1):  # (18): x, y, z, θ of footstep l
@@ -51,4 +52,4 @@ def test_an_assignment_of_the_wrong_length_is_refused(scenes, params, solvers):
     _, plan = scenes["two-patches"]
     t, st = nominal("two-patches", plan, params)[300]
     with pytest.raises(InputError, match="expected 3 patches"):
-        solvers["two-patches"]["v-fapa"].build(st, plan, plan, t, patches=[0])
+        solvers["two-patches"]["v-fapa"].build(AdaptInput(st, plan, plan, t), patches=[0])

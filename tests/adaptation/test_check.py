@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from fapa.adaptation import make_fapa
+from fapa.adaptation import AdaptInput, make_fapa
 from fapa.mpc import LipState, build_problem
 from fapa.plan import kinematic_margin
 
@@ -103,7 +103,7 @@ def test_the_check_rejects_a_changed_fixed_entry_a_footstep_off_its_patch_or_inf
     world, plan = scenes["two-patches"]
     t, st = nominal("two-patches", plan, params)[300]
     fapa = solvers["two-patches"]["f-fapa"]
-    problem = fapa.build(st, plan, plan, t)
+    problem = fapa.build(AdaptInput(st, plan, plan, t))
     current = problem.current_subplan
     why, margins = fapa.check(problem, current)
     assert why == "" and margins is not None and margins.min() >= 0.0
@@ -113,11 +113,13 @@ def test_the_check_rejects_a_changed_fixed_entry_a_footstep_off_its_patch_or_inf
     raised[i] = type(f)(f.x, f.y, f.z + 0.01, f.theta, f.t_ds, f.t_ss, f.side)
     why, margins = fapa.check(problem, raised)  # F-FAPA: the heights are fixed by (14)
     assert why == "a fixed component changed" and margins is None
-    free = make_fapa(template, world, params, "v-fapa", "bonmin").build(st, plan, plan, t)
+    free = make_fapa(template, world, params, "v-fapa", "bonmin").build(
+        AdaptInput(st, plan, plan, t)
+    )
     why, margins = fapa.check(free, raised)  # the big-M problem: heights are variables
     assert why == f"footstep {problem.l + i}: off patch {free.patches[i - 1]} (14)"
     assert margins is None
     pushed = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
-    problem = fapa.build(pushed, plan, plan, t)
+    problem = fapa.build(AdaptInput(pushed, plan, plan, t))
     why, margins = fapa.check(problem, current)
     assert "IS-MPC infeasible" in why and margins is not None and margins.min() < 0.0

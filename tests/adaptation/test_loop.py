@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop, VFapaBranch
+from fapa.adaptation import DEFAULT_BUDGET_MS, AdaptationLoop, AdaptInput, VFapaBranch
 from fapa.errors import InputError
 from fapa.mpc import LipState
 
@@ -22,7 +22,7 @@ def test_the_loop_runs_fapa_at_10_hz_or_at_once_when_the_margin_is_low(template,
     assert loop.due(20, 1e-3)  # scheduled, margin below 5 × trigger
     assert loop.due(23, 1e-4)  # below the trigger: at once
     t, st = nominal("empty", plan, params)[23]
-    loop.step(st, plan, plan, t)
+    loop.step(AdaptInput(st, plan, plan, t))
     assert not loop.due(23, 1e-4)  # but once per tick
 
 
@@ -31,7 +31,7 @@ def test_a_push_is_adapted_and_counted_in_the_summary(template, scenes, params):
     loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan)
     t, st = nominal("two-patches", plan, params)[450]
     pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
-    new, res = loop.step(pushed, plan, plan, t)
+    new, res = loop.step(AdaptInput(pushed, plan, plan, t))
     assert res.found and res.adapted, res.status
     assert new is not plan and new.steps[5].z == 0.0
     assert res.margin >= loop.robust_margin - 1e-6  # the robust plan was found first
@@ -47,7 +47,7 @@ def test_a_push_is_adapted_and_counted_in_the_summary(template, scenes, params):
     assert s["solve_ms"]["max"] >= s["solve_ms"]["p95"] >= s["solve_ms"]["median"]
     assert s["budget_ms"] == DEFAULT_BUDGET_MS
     hopeless = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
-    same, res = loop.step(hopeless, new, plan, t)
+    same, res = loop.step(AdaptInput(hopeless, new, plan, t))
     assert same is new and not res.found
     assert loop.summary()["failures"] == 1 and loop.failure_reasons == {res.status: 1}
 
@@ -66,7 +66,7 @@ def test_a_spent_budget_is_a_counted_failure_and_the_plan_is_kept(template, scen
     loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, 1e-6)
     t, st = nominal("two-patches", plan, params)[450]
     pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
-    new, res = loop.step(pushed, plan, plan, t)
+    new, res = loop.step(AdaptInput(pushed, plan, plan, t))
     assert new is plan and not res.found and "budget spent" in res.status
     assert not res.complete and loop.summary()["failures"] == 1
     assert loop.due(3, 1.0)  # cut by its budget: continued at the next tick, whatever the margin
@@ -80,12 +80,12 @@ def test_after_an_eps_margin_plan_the_trigger_holds_while_that_plan_is_feasible(
     t, st = nominal("empty", plan, params)[450]
     pushed = LipState(st.com, st.com_velocity + [-0.25, 0.0, 0.0], st.zmp)
     assert loop.due(451, -1e-3)
-    new, res = loop.step(pushed, plan, plan, t)
+    new, res = loop.step(AdaptInput(pushed, plan, plan, t))
     assert res.found and res.margin < loop.robust_margin, res.status  # no robust plan
     assert not loop.due(452, 1e-5)  # held: the current plan is feasible
     assert loop.due(453, -1e-6)  # infeasible: at once
     assert loop.due(460, 1e-5)  # scheduled: the robust search again
-    _, res = loop.step(pushed, new, plan, t)  # (from the adapted plan it finds one)
+    _, res = loop.step(AdaptInput(pushed, new, plan, t))  # (from the adapted plan it finds one)
     assert res.found and res.margin >= loop.robust_margin - 1e-6, res.status
     assert loop.due(461, 1e-5)  # no longer held
 
@@ -98,22 +98,22 @@ def test_scheduled_runs_refine_once_a_search_at_the_footstep_found_a_robust_plan
     refined = []
     refine = VFapaBranch.refine
 
-    def counted(self, *args, **kwargs):
-        refined.append(args[3])
-        return refine(self, *args, **kwargs)
+    def counted(self, at, **kwargs):
+        refined.append(at.t)
+        return refine(self, at, **kwargs)
 
     monkeypatch.setattr(VFapaBranch, "refine", counted)
     t, st = nominal("two-patches", plan, params)[450]
     pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
     assert loop.due(451, -1e-3)
-    new, first = loop.step(pushed, plan, plan, t)  # urgent: a search
+    new, first = loop.step(AdaptInput(pushed, plan, plan, t))  # urgent: a search
     assert first.found and first.adapted and first.complete, first.status
     assert first.margin >= loop.robust_margin - 1e-6 and not refined
     assert not loop.due(455, 0.01) and loop.due(460, 0.01)  # scheduled: the plan differs
     before = loop.nlp_solves
-    new, res = loop.step(pushed, new, plan, t)
+    new, res = loop.step(AdaptInput(pushed, new, plan, t))
     assert refined == [t] and res.found and res.patches == first.patches, res.status
     assert loop.nlp_solves - before <= 2 * (1 + 1 + 2)  # two assignments, their retries
     assert loop.due(463, 1e-4)  # below the trigger: a search at once, never a refinement
-    loop.step(pushed, new, plan, t)
+    loop.step(AdaptInput(pushed, new, plan, t))
     assert refined == [t]

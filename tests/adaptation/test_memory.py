@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import nominal_states
 
-from fapa.adaptation import make_fapa
+from fapa.adaptation import AdaptInput, make_fapa
 from fapa.adaptation.memory import IMPOSSIBLE, SearchMemory, geometric_violation
 from fapa.mpc import LipState
 
@@ -38,9 +38,9 @@ def test_searches_at_one_footstep_return_what_fresh_ones_do_with_fewer_solves(
     for k0, ang in ((451, 3.6), (520, 0.9), (650, 2.2)):
         for j in range(6):  # ticks 20 ms apart within one step, the same push
             t, state = _pushed(traj, k0 + 2 * j, 0.14, ang)
-            a = kept.adapt(state, plan, plan, t)
+            a = kept.adapt(AdaptInput(state, plan, plan, t))
             fresh.memory = SearchMemory()
-            b = fresh.adapt(state, plan, plan, t)
+            b = fresh.adapt(AdaptInput(state, plan, plan, t))
             assert a.l == b.l and a.found == b.found, (a.status, b.status)
             if a.found:
                 found += 1
@@ -58,7 +58,7 @@ def test_a_choice_found_impossible_has_no_plan_in_another_state(template, params
     world, plan, traj = stone_world
     fapa = make_fapa(template, world, params, "v-fapa")
     t, state = _pushed(traj, 451, 0.16, 3.6)
-    fapa.adapt(state, plan, plan, t)
+    fapa.adapt(AdaptInput(state, plan, plan, t))
     impossible = [
         key[-1]
         for key, v in fapa.memory.impossible.items()
@@ -66,7 +66,7 @@ def test_a_choice_found_impossible_has_no_plan_in_another_state(template, params
     ]
     assert impossible  # leaves (not relaxations) found impossible
     t2, st2 = traj[455]  # unpushed, 40 ms later: the same footstep l
-    problem = fapa.build(st2, plan, plan, t2)
+    problem = fapa.build(AdaptInput(st2, plan, plan, t2))
     assert problem.l == fapa.memory.l
     rho = fapa.params.elastic_weight * 100
     for combo in impossible:

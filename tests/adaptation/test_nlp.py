@@ -5,6 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from fapa.adaptation import AdaptInput
+
 from .cases import nominal
 
 
@@ -30,7 +32,7 @@ def test_the_nlps_feasibility_rows_are_eq_9_on_timings_that_are_multiples_of_the
         traj = nominal(scene, plan, params)
         for k in range(100, len(traj) - 100, 37):
             t, st = traj[k]
-            problem = fapa.build(st, plan, plan, t)
+            problem = fapa.build(AdaptInput(st, plan, plan, t))
             _, q, _ = _rows_at_current_plan(fapa, problem)
             smooth = fapa.sums.total * 0.5 * np.asarray(params.box) - np.abs(q)
             exact = fapa.checker.mpc_margins(st, plan, t)
@@ -45,7 +47,7 @@ def test_a_nominal_plan_satisfies_the_nlps_rows_12_and_14_without_slack(scenes, 
         _, plan = scenes[scene]
         fapa = solvers[scene]["f-fapa"]
         t, st = nominal(scene, plan, params)[400]
-        problem = fapa.build(st, plan, plan, t)
+        problem = fapa.build(AdaptInput(st, plan, plan, t))
         nlp, _, g = _rows_at_current_plan(fapa, problem)
         rows = slice(0, g.size - 6)  # all but (21), whose bounds are set per solve
         assert np.all(g[rows] >= nlp.lbg[rows] - 1e-9)

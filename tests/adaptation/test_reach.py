@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import nominal_states
 
-from fapa.adaptation import make_fapa
+from fapa.adaptation import AdaptInput, make_fapa
 from fapa.mpc import LipState
 
 from .stones import stones
@@ -31,11 +31,11 @@ def test_every_plan_the_enumeration_finds_uses_reachable_options(template, param
         ang = rng.uniform(0.0, 2.0 * math.pi)
         dv = rng.uniform(0.0, 0.16) * np.array([math.cos(ang), math.sin(ang), 0.0])
         state = LipState(st.com, st.com_velocity + dv, st.zmp)
-        problem = branch.build(state, plan, plan, t)
+        problem = branch.build(AdaptInput(state, plan, plan, t))
         before = branch.options(problem)
         reach = branch.reach.filter(problem, before)
         dropped += sum(len(a) - len(b) for a, b in zip(before, reach.options, strict=True))
-        res = enum.adapt(state, plan, plan, t)
+        res = enum.adapt(AdaptInput(state, plan, plan, t))
         if not res.found:
             continue
         found += 1
@@ -52,7 +52,7 @@ def test_completions_count_the_reachable_assignments(template, params, stone_wor
     world, plan, traj = stone_world
     branch = make_fapa(template, world, params, "v-fapa", "default")
     t, st = traj[451]
-    problem = branch.build(st, plan, plan, t)
+    problem = branch.build(AdaptInput(st, plan, plan, t))
     reach = branch.reach.filter(problem, branch.options(problem))
     count = 0
     for a in range(len(reach.options[0])):
@@ -67,7 +67,7 @@ def test_a_footstep_left_without_options_leaves_none_to_the_footsteps_after_it(
     world, plan, traj = stone_world
     branch = make_fapa(template, world, params, "v-fapa", "default")
     t, st = traj[451]
-    problem = branch.build(st, plan, plan, t)
+    problem = branch.build(AdaptInput(st, plan, plan, t))
     options = branch.options(problem)
     i = next(i for i in range(len(options) - 1) if not problem.fixed[i])
     # only the patch farthest from the current footstep: out of reach

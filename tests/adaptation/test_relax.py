@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fapa.adaptation import make_fapa
+from fapa.adaptation import AdaptInput, make_fapa
 from fapa.adaptation.problem import Z
 from fapa.adaptation.relax import hull_rows
 
@@ -33,7 +33,7 @@ def test_a_relaxed_problem_keeps_assigned_heights_and_spans_the_options_heights(
     world, plan = scenes["stairs"]
     fapa = make_fapa(template, world, params, "v-fapa")
     t, st = nominal("stairs", plan, params)[600]
-    problem = fapa.build(st, plan, plan, t)
+    problem = fapa.build(AdaptInput(st, plan, plan, t))
     options = fapa.options(problem)
     rp = fapa.relaxation.problem(problem, options, options[0][:1], None)
     n = problem.n

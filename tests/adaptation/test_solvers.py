@@ -17,7 +17,7 @@ def test_ipopt_and_the_default_solver_give_the_same_adapted_plans(template, scen
     }
     compared = 0
     for case, res in pushed[::3]:
-        ref = ipopts[case.scene].adapt(case.state, case.plan, case.candidate, case.t)
+        ref = ipopts[case.scene].adapt(case.at)
         assert ref.found == res.found, (res.status, ref.status)
         if not res.found:
             continue

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from fapa.adaptation import FapaParams, make_fapa
+from fapa.adaptation import AdaptInput, FapaParams, make_fapa
 from fapa.mpc import LipState
 
 from .cases import kicked, nominal
@@ -15,7 +15,7 @@ def test_a_hopeless_push_is_reported_not_found_and_never_raises(scenes, params, 
     t, st = nominal("empty", plan, params)[450]
     kicked_state = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
     for mode in ("f-fapa", "v-fapa"):
-        res = solvers["empty"][mode].adapt(kicked_state, plan, plan, t)
+        res = solvers["empty"][mode].adapt(AdaptInput(kicked_state, plan, plan, t))
         assert not res.found and not res.adapted
         assert "infeasible" in res.status
         assert math.isnan(res.cost)
@@ -38,8 +38,8 @@ def test_a_larger_margin_gives_a_plan_deeper_inside_the_region(scenes, params, s
     deeper = 0
     for _ in range(12):
         case = kicked(rng, "empty", scenes, params, vmax=0.25, t_lo=2.0, t_hi=6.0)
-        a = fapa.adapt(case.state, case.plan, case.candidate, case.t)
-        b = robust.adapt(case.state, case.plan, case.candidate, case.t)
+        a = fapa.adapt(case.at)
+        b = robust.adapt(case.at)
         if a.found and b.found and a.adapted:
             deeper += 1
             assert b.margin >= 2e-3 / 2 - 1e-9
@@ -66,7 +66,7 @@ def test_a_solution_costing_the_cutoff_or_more_is_not_checked(scenes, params, so
     compared = 0
     for _ in range(20):
         case = kicked(rng, "two-patches", scenes, params, vmax=0.25, t_lo=2.0, t_hi=6.0)
-        problem = fapa.build(case.state, case.plan, case.candidate, case.t)
+        problem = fapa.build(case.at)
         full = fapa.solve(problem)
         if not full.found or full.cost < 1e-6:
             continue
@@ -97,7 +97,8 @@ def test_a_solve_started_where_an_escalated_one_ended_gives_its_answer(template,
         t, st = traj[int(rng.integers(300, 800))]
         ang, kick = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.0, 0.2)
         dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
-        problem = fapa.build(LipState(st.com, st.com_velocity + dv, st.zmp), plan, plan, t)
+        pushed = LipState(st.com, st.com_velocity + dv, st.zmp)
+        problem = fapa.build(AdaptInput(pushed, plan, plan, t))
         a = fapa.solve(problem)
         if not a.escalated:
             continue

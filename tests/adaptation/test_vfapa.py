@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fapa.adaptation import make_fapa
+from fapa.adaptation import AdaptInput, make_fapa
 from fapa.mpc import IsMpc, LipState, build_problem
 
 from .cases import TOL, kicked, nominal, proxsuite_feasible
@@ -18,7 +18,7 @@ def test_v_fapa_results_also_make_the_is_mpc_qp_feasible(scenes, params, solvers
         fapa = solvers[scene]["v-fapa"]
         for _ in range(30):
             case = kicked(rng, scene, scenes, params, vmax=0.35)
-            res = fapa.adapt(case.state, case.plan, case.candidate, case.t)
+            res = fapa.adapt(case.at)
             if not res.found:
                 continue
             found += 1
@@ -36,7 +36,7 @@ def test_v_fapa_is_never_worse_than_f_fapa(scenes, params, solvers, pushed):
     for case, res in pushed[::4]:
         if case.scene == "empty":
             continue
-        v = solvers[case.scene]["v-fapa"].adapt(case.state, case.plan, case.candidate, case.t)
+        v = solvers[case.scene]["v-fapa"].adapt(case.at)
         if res.found:
             assert v.found and v.cost <= res.cost + 1e-9
 
@@ -48,8 +48,8 @@ def test_a_backward_push_at_4_5_s_moves_footstep_5_to_the_lower_patch(scenes, pa
     t, st = nominal("two-patches", plan, params)[450]
     pushed_state = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
     assert not build_problem(pushed_state, plan, t, params).feasibility.feasible()
-    f = solvers["two-patches"]["f-fapa"].adapt(pushed_state, plan, plan, t)
-    v = solvers["two-patches"]["v-fapa"].adapt(pushed_state, plan, plan, t)
+    f = solvers["two-patches"]["f-fapa"].adapt(AdaptInput(pushed_state, plan, plan, t))
+    v = solvers["two-patches"]["v-fapa"].adapt(AdaptInput(pushed_state, plan, plan, t))
     assert not f.found
     assert v.found, v.status
     five = v.subplan[5 - v.l]
@@ -78,7 +78,7 @@ def test_v_fapa_keeps_a_pushed_walk_on_the_two_patches_going(scenes, params, tem
         if k == 450:
             st = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
         if k % 10 == 0 or not mpc.build(st, plan, t).feasibility.feasible():
-            res = fapa.adapt(st, plan, candidate, t)
+            res = fapa.adapt(AdaptInput(st, plan, candidate, t))
             if res.found and res.adapted:
                 plan = plan.override(res.l, res.subplan)
         out = mpc.solve(mpc.build(st, plan, t))
