@@ -297,26 +297,26 @@ def validate_plan(plan: Plan, world: World, robot: RobotParams, tol: float = 1e-
                 f"footstep {j}: outside the kinematic region of footstep {j - 1} by {-m:.3f} m"
             )
         dz = f.z - prev.z
-        if not (b.dz_min - tol <= dz <= b.dz_max + tol):
+        if not b.dz.contains(dz, tol):
             raise PlanError(
-                f"footstep {j}: height change {dz:+.3f} m outside [{b.dz_min}, {b.dz_max}]"
+                f"footstep {j}: height change {dz:+.3f} m outside [{b.dz.low}, {b.dz.high}]"
             )
         dth = f.theta - prev.theta
-        if not (b.dtheta_min - tol <= dth <= b.dtheta_max + tol):
+        if not b.dtheta.contains(dth, tol):
             raise PlanError(
-                f"footstep {j}: yaw change {dth:+.3f} rad outside [{b.dtheta_min}, {b.dtheta_max}]"
+                f"footstep {j}: yaw change {dth:+.3f} rad outside [{b.dtheta.low}, {b.dtheta.high}]"
             )
-        if not (b.t_ds_min - tol <= f.t_ds <= b.t_ds_max + tol):
+        if not b.t_ds.contains(f.t_ds, tol):
             raise PlanError(
-                f"footstep {j}: double support {f.t_ds:.3f} s outside [{b.t_ds_min}, {b.t_ds_max}]"
+                f"footstep {j}: double support {f.t_ds:.3f} s outside [{b.t_ds.low}, {b.t_ds.high}]"
             )
         last = j == n - 1
         if last:
             if f.t_ss < 0.0:
                 raise PlanError(f"footstep {j}: final standing time {f.t_ss} s is negative")
-        elif not (b.t_ss_min - tol <= f.t_ss <= b.t_ss_max + tol):
+        elif not b.t_ss.contains(f.t_ss, tol):
             raise PlanError(
-                f"footstep {j}: single support {f.t_ss:.3f} s outside [{b.t_ss_min}, {b.t_ss_max}]"
+                f"footstep {j}: single support {f.t_ss:.3f} s outside [{b.t_ss.low}, {b.t_ss.high}]"
             )
 
 

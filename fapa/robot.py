@@ -27,28 +27,40 @@ PAPER_ZMP_BOX = (0.035, 0.035, 0.035)
 
 
 @dataclass(frozen=True)
+class Interval:
+    """A closed interval [low, high], in the unit of what it bounds.
+
+    Attributes:
+        low: the smallest value allowed.
+        high: the largest value allowed.
+    """
+
+    low: float
+    high: float
+
+    def contains(self, value: float, tol: float = 0.0) -> bool:
+        """Whether ``value`` lies in the interval widened by ``tol`` at both ends."""
+        return self.low - tol <= value <= self.high + tol
+
+
+@dataclass(frozen=True)
 class GaitBounds:
     """Kinematic and timing bounds of a footstep relative to the previous one (12)–(13).
 
+    In ``robot.toml`` each interval is two entries of ``[gait.bounds]``: ``dz_min``
+    and ``dz_max`` give ``dz``, and so on.
+
     Attributes:
-        dz_min: lowest height change between consecutive footsteps [m].
-        dz_max: highest height change between consecutive footsteps [m].
-        dtheta_min: lowest yaw change between consecutive footsteps [rad].
-        dtheta_max: highest yaw change between consecutive footsteps [rad].
-        t_ds_min: shortest double support [s].
-        t_ds_max: longest double support [s].
-        t_ss_min: shortest single support [s].
-        t_ss_max: longest single support [s].
+        dz: height change between consecutive footsteps [m].
+        dtheta: yaw change between consecutive footsteps [rad].
+        t_ds: duration of a double support [s].
+        t_ss: duration of a single support [s].
     """
 
-    dz_min: float = -0.10
-    dz_max: float = 0.10
-    dtheta_min: float = -0.4
-    dtheta_max: float = 0.4
-    t_ds_min: float = 0.3
-    t_ds_max: float = 0.5
-    t_ss_min: float = 0.5
-    t_ss_max: float = 0.7
+    dz: Interval = Interval(-0.10, 0.10)
+    dtheta: Interval = Interval(-0.4, 0.4)
+    t_ds: Interval = Interval(0.3, 0.5)
+    t_ss: Interval = Interval(0.5, 0.7)
 
 
 @dataclass(frozen=True)
@@ -204,20 +216,19 @@ def _bounds(gait: dict[str, Any], where: str) -> GaitBounds:
     w = f"{where} [gait.bounds]"
     names = [f.name for f in fields(GaitBounds)]
     tab = checks.table(gait.get("bounds", {}), w, RobotError)
-    checks.known_fields(tab, set(names), w, RobotError)
+    checks.known_fields(tab, {f"{n}_{end}" for n in names for end in ("min", "max")}, w, RobotError)
     defaults = GaitBounds()
-    b = GaitBounds(**{n: _num(tab, n, w, getattr(defaults, n)) for n in names})
-    for lo, hi in (
-        ("dz_min", "dz_max"),
-        ("dtheta_min", "dtheta_max"),
-        ("t_ds_min", "t_ds_max"),
-        ("t_ss_min", "t_ss_max"),
-    ):
-        if getattr(b, lo) > getattr(b, hi):
-            raise RobotError(
-                f"{w}.{lo}: must be <= {hi} ({getattr(b, hi):g}), got {getattr(b, lo):g}"
-            )
-    return b
+    ends = {
+        n: (
+            _num(tab, f"{n}_min", w, getattr(defaults, n).low),
+            _num(tab, f"{n}_max", w, getattr(defaults, n).high),
+        )
+        for n in names
+    }
+    for n, (lo, hi) in ends.items():
+        if lo > hi:
+            raise RobotError(f"{w}.{n}_min: must be <= {n}_max ({hi:g}), got {lo:g}")
+    return GaitBounds(**{n: Interval(lo, hi) for n, (lo, hi) in ends.items()})
 
 
 def _zmp_box(raw: Any, foot: tuple[float, float], where: str) -> tuple[float, float, float]:

@@ -114,7 +114,7 @@ class Scene:
         """
         b = robot.bounds
         try:
-            world = build_world(self.blocks, robot.foot_radius, b.dz_min, b.dz_max)
+            world = build_world(self.blocks, robot.foot_radius, b.dz.low, b.dz.high)
         except SceneError as exc:
             raise SceneError(f"{self.path.name}: {exc}") from exc
         plan = self._plan(world, robot)

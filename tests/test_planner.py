@@ -26,7 +26,7 @@ ROBOTS = ("template", "talos")
 
 def _world(blocks: tuple[Block, ...] | list[Block], robot: RobotParams) -> World:
     b = robot.bounds
-    return build_world(blocks, robot.foot_radius, b.dz_min, b.dz_max)
+    return build_world(blocks, robot.foot_radius, b.dz.low, b.dz.high)
 
 
 def _scene(tmp_path: Path, blocks: str, plan: str) -> Path:
@@ -101,8 +101,8 @@ def test_footsteps_keep_the_margin_inside_their_patch_and_the_bounds(robot_name:
             prev = plan.steps[j - 1]
             assert kinematic_margin(prev, f, robot) >= 0.0
             b = robot.bounds
-            assert b.dz_min - 1e-9 <= f.z - prev.z <= b.dz_max + 1e-9
-            assert b.dtheta_min - 1e-9 <= f.theta - prev.theta <= b.dtheta_max + 1e-9
+            assert b.dz.contains(f.z - prev.z, 1e-9)
+            assert b.dtheta.contains(f.theta - prev.theta, 1e-9)
 
 
 def test_plan_is_deterministic(template: RobotParams) -> None:

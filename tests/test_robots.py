@@ -15,7 +15,7 @@ from helpers import assert_landed_on_plan
 from fapa import robot_model
 from fapa.errors import InputError, PlanError, RobotError
 from fapa.kinematics import SoleReference, WholeBodyReference
-from fapa.robot import GRAVITY, available_robots, load_robot
+from fapa.robot import GRAVITY, GaitBounds, Interval, available_robots, load_robot
 from fapa.run import RunConfig, run
 from fapa.scene import available_scenes, load_scene
 from fapa.sim import mjcf
@@ -175,9 +175,17 @@ def test_a_malformed_sole_links_table_is_rejected(g1):
         mjcf.build_model(replace(g1, extra={**g1.extra, "model": model}))
 
 
+def test_the_gait_bounds_are_the_intervals_of_the_min_and_max_entries(g1):
+    # [gait.bounds] of robots/g1/robot.toml: dz_min = -0.02, dz_max = 0.10
+    assert g1.bounds.dz == Interval(-0.02, 0.10)
+    assert g1.bounds.dz.contains(-0.02) and not g1.bounds.dz.contains(-0.03)
+    assert g1.bounds.dz.contains(-0.03, tol=0.015)
+    assert g1.bounds.t_ss == GaitBounds().t_ss == Interval(0.5, 0.7)
+
+
 def test_stairs_beyond_g1s_reach_are_refused_by_plan_validation(g1):
     # stairs-up-down steps down 0.05 m at 0.25 m steps: beyond G1's dz_min (its reach)
-    assert g1.bounds.dz_min > -0.05
+    assert g1.bounds.dz.low > -0.05
     with pytest.raises(PlanError, match=r"height change -0\.050 m outside"):
         load_scene("stairs-up-down").build(g1)
     load_scene("stairs-up-down").build(load_robot("talos"))  # within Talos' reach

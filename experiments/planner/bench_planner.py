@@ -70,7 +70,7 @@ class Row:
 
 def _world(g: GeneratedWorld, robot: RobotParams) -> World:
     b = robot.bounds
-    return build_world(g.blocks, robot.foot_radius, b.dz_min, b.dz_max)
+    return build_world(g.blocks, robot.foot_radius, b.dz.low, b.dz.high)
 
 
 def _plan(world: World, robot: RobotParams, start: Pose, goal: Pose, row: Row) -> Plan | None:

@@ -225,7 +225,7 @@ def report_reach(ctrl: WholeBodyController, robot: RobotParams, margins: list[fl
     b = robot.bounds
     print(
         f"  robot.toml: region x [{region[:, 0].min()}, {region[:, 0].max()}], "
-        f"y [{region[:, 1].min()}, {region[:, 1].max()}], dz [{b.dz_min}, {b.dz_max}]"
+        f"y [{region[:, 1].min()}, {region[:, 1].max()}], dz [{b.dz.low}, {b.dz.high}]"
     )
 
 

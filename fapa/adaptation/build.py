@@ -55,8 +55,8 @@ def check_plans(plan: Plan, candidate: Plan) -> None:
 
 def timing_bounds(lb: np.ndarray, ub: np.ndarray, b: GaitBounds) -> None:
     """Timings (13): T_ds and T_ss of every footstep within the robot's bounds."""
-    lb[:, DS], ub[:, DS] = b.t_ds_min, b.t_ds_max
-    lb[:, SS], ub[:, SS] = b.t_ss_min, b.t_ss_max
+    lb[:, DS], ub[:, DS] = b.t_ds.low, b.t_ds.high
+    lb[:, SS], ub[:, SS] = b.t_ss.low, b.t_ss.high
 
 
 def current_footstep_bounds(
@@ -88,14 +88,14 @@ def current_footstep_bounds(
         fix(0, c)
     if in_ss:  # (19)
         fix(0, DS)
-        lo = max(b.t_ss_min, tau + dt - cur[0, DS])
-        if lo > b.t_ss_max:
+        lo = max(b.t_ss.low, tau + dt - cur[0, DS])
+        if lo > b.t_ss.high:
             fix(0, SS)
         else:
             lb[0, SS] = lo
     else:
-        lo = max(b.t_ds_min, tau + dt)
-        if lo > b.t_ds_max:
+        lo = max(b.t_ds.low, tau + dt)
+        if lo > b.t_ds.high:
             fix(0, DS)
         else:
             lb[0, DS] = lo
@@ -123,7 +123,7 @@ def preview_tail(plan: Plan, first: int, earliest: float, horizon: float) -> int
 def nlp_sizes(plan: Plan, b: GaitBounds, mp: MpcParams, horizon: int) -> set[tuple[int, int]]:
     """Every (subplan size, tail) an adaptation along ``plan`` can need."""
     n_steps = len(plan.steps)
-    shortest = b.t_ds_min + b.t_ss_min
+    shortest = b.t_ds.low + b.t_ss.low
     keys: set[tuple[int, int]] = set()
     for l in range(1, n_steps):
         n = min(horizon, n_steps - 1 - l) + 1

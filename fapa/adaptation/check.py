@@ -74,8 +74,8 @@ class Checker:
         for i, r in enumerate(rows):
             ds_free = lbx[DS * n + i] != ubx[DS * n + i]
             ss_free = lbx[SS * n + i] != ubx[SS * n + i] and l + i != last
-            if (ds_free and not b.t_ds_min - tol <= r[DS] <= b.t_ds_max + tol) or (
-                ss_free and not b.t_ss_min - tol <= r[SS] <= b.t_ss_max + tol
+            if (ds_free and not b.t_ds.contains(r[DS], tol)) or (
+                ss_free and not b.t_ss.contains(r[SS], tol)
             ):
                 return f"footstep {l + i}: timing ({r[DS]:.4f}, {r[SS]:.4f}) s outside (13)"
         geo = self.geometry
@@ -87,9 +87,9 @@ class Checker:
             for (nx, ny), off in zip(*geo.kin_rows[subplan[i].side], strict=True):
                 if nx * lx + ny * ly - off < -tol:
                     return f"footstep {l + i}: outside the kinematic region (12)"
-            if not b.dz_min - tol <= r[Z] - prev[Z] <= b.dz_max + tol:
+            if not b.dz.contains(r[Z] - prev[Z], tol):
                 return f"footstep {l + i}: height change outside (12)"
-            if not b.dtheta_min - tol <= r[TH] - prev[TH] <= b.dtheta_max + tol:
+            if not b.dtheta.contains(r[TH] - prev[TH], tol):
                 return f"footstep {l + i}: yaw change outside (12)"
             if problem.fixed[i - 1]:
                 continue

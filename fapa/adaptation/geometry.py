@@ -159,7 +159,7 @@ class Geometry:
             patch = self.world.patches[kk]
             z = problem.current[i + 1, Z] if problem.fixed[i] else patch.z
             dz = z - prev_z
-            if not b.dz_min - CHECK_TOL <= dz <= b.dz_max + CHECK_TOL:
+            if not b.dz.contains(dz, CHECK_TOL):
                 return f"height change {dz:+.3f} m to patch {kk} (footstep {problem.l + i + 1})"
             if prev_patch < 0:
                 reach = self.polygons[kk].nearest(prev_xy)[1]

@@ -115,8 +115,8 @@ class Reach:
             out.append([int(k) for k in ks[keep]])
             if i:
                 links.append(m[:, keep])
-            lo = prev.yaw - prev.half + b.dtheta_min
-            hi = prev.yaw + prev.half + b.dtheta_max
+            lo = prev.yaw - prev.half + b.dtheta.low
+            hi = prev.yaw + prev.half + b.dtheta.high
             if problem.fixed[i]:
                 cur = problem.current[i + 1]
                 prev = _Where(cur[[X, Y, Z]], (), float(cur[TH]), 0.0)
@@ -144,7 +144,7 @@ class Reach:
         geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
         shift, radius = self._shift(prev, side)
         dz = self.heights[ks] - prev.point[2]
-        ok = (dz >= b.dz_min - tol) & (dz <= b.dz_max + tol)
+        ok = (dz >= b.dz.low - tol) & (dz <= b.dz.high + tol)
         for j, k in enumerate(ks):
             if ok[j]:
                 poly = geo.polygons[k]
@@ -161,8 +161,8 @@ class Reach:
         dz = self.heights[ks] - self.heights[a]
         gap = np.linalg.norm(self.centres[ks] - self.centres[a] - shift, axis=1)
         return (
-            (dz >= b.dz_min - tol)
-            & (dz <= b.dz_max + tol)
+            (dz >= b.dz.low - tol)
+            & (dz <= b.dz.high + tol)
             & (geo.patch_dist[a, ks] <= geo.reach + tol)
             & (gap - self.radii[ks] - self.radii[a] <= radius + tol)
         )

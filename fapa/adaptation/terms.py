@@ -142,8 +142,8 @@ def kinematic_region_rows(
             row = kin_n[o] * lx + kin_n[o + 1] * ly - kin_c[(i - 1) * n_kin + r]
             rows.add(row + slack[3 + i - 1], 0.0, _INF)
         if dz:
-            rows.add(f.z[i] - f.z[i - 1], b.dz_min, b.dz_max)
-        rows.add(f.theta[i] - f.theta[i - 1], b.dtheta_min, b.dtheta_max)
+            rows.add(f.z[i] - f.z[i - 1], b.dz.low, b.dz.high)
+        rows.add(f.theta[i] - f.theta[i - 1], b.dtheta.low, b.dtheta.high)
     return rows
 
 

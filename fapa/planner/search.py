@@ -126,10 +126,11 @@ class FootstepPlanner:
 
     def __init__(self, world: World, robot: RobotParams, params: PlannerParams) -> None:
         b = robot.bounds
-        for name, lo, hi in (("t_ds", b.t_ds_min, b.t_ds_max), ("t_ss", b.t_ss_min, b.t_ss_max)):
-            v = getattr(params, name)
-            if not lo <= v <= hi:
-                raise PlanError(f"planner: {name} = {v} s outside the robot's bounds [{lo}, {hi}]")
+        for name, span, v in (("t_ds", b.t_ds, params.t_ds), ("t_ss", b.t_ss, params.t_ss)):
+            if not span.contains(v):
+                raise PlanError(
+                    f"planner: {name} = {v} s outside the robot's bounds [{span.low}, {span.high}]"
+                )
         if params.final_stand < 0.0:
             raise PlanError(f"planner: final_stand = {params.final_stand} s is negative")
         self.world, self.robot, self.params = world, robot, params
@@ -155,7 +156,7 @@ class FootstepPlanner:
         self._width = min(max(params.step_width, ymin + 1e-3), ymax - 1e-3)
         # The yaw changes planned: within the bounds and max_turn; none and turn_fraction of
         # those are tried, and the change toward the target's heading is added per node.
-        self._turn = (max(b.dtheta_min, -params.max_turn), min(b.dtheta_max, params.max_turn))
+        self._turn = (max(b.dtheta.low, -params.max_turn), min(b.dtheta.high, params.max_turn))
         f = params.turn_fraction
         self._yaws = tuple(sorted({f * self._turn[0], 0.0, f * self._turn[1]}))
 
@@ -180,7 +181,7 @@ class FootstepPlanner:
             for j, pj in enumerate(self.world.patches):
                 if j == i or polys[i] is None or polys[j] is None:
                     continue
-                if b.dz_min <= pj.z - pi.z <= b.dz_max and (
+                if b.dz.contains(pj.z - pi.z) and (
                     shapely.distance(polys[i], polys[j]) <= self.reach
                 ):
                     row.append(j)
@@ -322,7 +323,7 @@ class FootstepPlanner:
                 raise NoPlanError(
                     f"planner: no route to ({t.x:.3f}, {t.y:.3f}): the patches reachable from the "
                     f"start are separated from it by a gap wider than the longest step "
-                    f"({self.reach:.3f} m) or a height change outside [{b.dz_min}, {b.dz_max}] m"
+                    f"({self.reach:.3f} m) or a height change outside [{b.dz.low}, {b.dz.high}] m"
                 )
 
     def _search(self, start: _Node, target: _Target, final: bool, deadline: float) -> _Node:
@@ -499,7 +500,7 @@ class FootstepPlanner:
         A, bk = kinematic_halfplanes(s.footstep(p.t_ds, p.t_ss), self.robot, _KIN_TOL)
         for j in self._neighbours[node.patch]:
             patch = self.world.patches[j]
-            if not b.dz_min <= patch.z - s.z <= b.dz_max:
+            if not b.dz.contains(patch.z - s.z):
                 continue
             q_poly = clip(self._shrunk[j], A, bk)
             cut = self._riser_cut(j, s.theta)

@@ -89,7 +89,7 @@ def _move(
     best: tuple[bool, float, Footstep] | None = None
     target = np.array([[f.x, f.y]])
     for patch in world.patches:
-        if not b.dz_min <= patch.z - prev.z <= b.dz_max:
+        if not b.dz.contains(patch.z - prev.z):
             continue
         region = clip(shrunk_patch(patch, margin), A, bk)
         if not len(region):

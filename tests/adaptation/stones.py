@@ -24,7 +24,7 @@ def stones(robot: RobotParams) -> tuple[World, Plan]:
             if 0.35 <= x <= LENGTH - 0.3:
                 blocks.append(Block(x, y, 2 * STEP, WIDTH, round(0.02 + 0.03 * ((c - r) % 3), 6)))
     b = robot.bounds
-    world = build_world(blocks, robot.foot_radius, b.dz_min, b.dz_max)
+    world = build_world(blocks, robot.foot_radius, b.dz.low, b.dz.high)
     plan = walk_plan([[0.0, 0.0], [LENGTH, 0.0]], STEP, WIDTH, 0.4, 0.6, heights=world)
     validate_plan(plan, world, robot)
     return world, plan

@@ -33,13 +33,13 @@ def test_the_current_footstep_is_fixed_and_the_timings_bounded(template, scenes,
         for i in range(1, n):  # (13) on the later footsteps (unless fixed by (20))
             if problem.lbx[DS * n + i] != problem.ubx[DS * n + i]:
                 assert (problem.lbx[DS * n + i], problem.ubx[DS * n + i]) == (
-                    b.t_ds_min,
-                    b.t_ds_max,
+                    b.t_ds.low,
+                    b.t_ds.high,
                 )
             if problem.lbx[SS * n + i] != problem.ubx[SS * n + i]:
                 assert (problem.lbx[SS * n + i], problem.ubx[SS * n + i]) == (
-                    b.t_ss_min,
-                    b.t_ss_max,
+                    b.t_ss.low,
+                    b.t_ss.high,
                 )
         for i, kk in enumerate(problem.patches):  # (14): the height of the patch
             assert problem.lbx[Z * n + i + 1] == problem.ubx[Z * n + i + 1]

@@ -77,16 +77,16 @@ def test_an_adapted_subplan_satisfies_the_constraints_12_to_20(template, scenes,
             if j == len(case.plan.steps) - 1:
                 assert f.t_ss == before[i].t_ss
             elif not (i == 0 and f.t_ss == before[0].t_ss):
-                assert b.t_ss_min - TOL <= f.t_ss <= b.t_ss_max + TOL
+                assert b.t_ss.contains(f.t_ss, TOL)
             if not (i == 0 and f.t_ds == before[0].t_ds):
-                assert b.t_ds_min - TOL <= f.t_ds <= b.t_ds_max + TOL
+                assert b.t_ds.contains(f.t_ds, TOL)
             if i == 0:
                 continue
             # (12): kinematic region, height and yaw changes.
             prev = sub[i - 1]
             assert kinematic_margin(prev, f, template) >= -TOL
-            assert b.dz_min - TOL <= f.z - prev.z <= b.dz_max + TOL
-            assert b.dtheta_min - TOL <= f.theta - prev.theta <= b.dtheta_max + TOL
+            assert b.dz.contains(f.z - prev.z, TOL)
+            assert b.dtheta.contains(f.theta - prev.theta, TOL)
             # (14): the candidate footstep's patch, at its height.
             cand = case.candidate.steps[j]
             patch = world.patch_at((cand.x, cand.y), z=cand.z)
