@@ -25,7 +25,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Literal, get_args
+from typing import ClassVar, Literal, NamedTuple, get_args
 
 import numpy as np
 
@@ -36,13 +36,29 @@ KindName = Literal[
     "stairs-up", "stairs-down", "up-down", "turning-stairs", "random-heights", "stepping-stones"
 ]
 
-_INT_PARAMS = {"count", "rows"}
-
 _DECIMALS = 6
 """Decimals of every length [m] and angle [rad] of a generated world."""
 
 Layout = tuple[list[Block], tuple[float, float, float]]
 """Blocks and the goal (x, y, θ) in a kind's local frame [m, m, rad]."""
+
+Domain = Literal["count", "length", "fraction", "non-negative"]
+"""The values a parameter takes: a positive integer, a length > 0 [m], a
+fraction in [0, 1), or any value >= 0."""
+
+
+class Param(NamedTuple):
+    """A parameter of a kind of world.
+
+    Attributes:
+        default: its value when not given.
+        doc: one line, with its unit.
+        domain: the values it takes.
+    """
+
+    default: float
+    doc: str
+    domain: Domain = "non-negative"
 
 
 @dataclass(frozen=True)
@@ -97,40 +113,40 @@ class _Kind:
 
     name: ClassVar[str]
     description: ClassVar[str]
-    params: ClassVar[dict[str, tuple[float, str]]]
-    """Each parameter's default and one-line description (with its unit)."""
+    params: ClassVar[dict[str, Param]]
+    """The parameters by name."""
 
     @property
     def defaults(self) -> dict[str, float]:
         """Each parameter's default."""
-        return {k: default for k, (default, _) in self.params.items()}
+        return {k: param.default for k, param in self.params.items()}
 
     @property
     def docs(self) -> dict[str, str]:
         """Each parameter's description."""
-        return {k: doc for k, (_, doc) in self.params.items()}
+        return {k: param.doc for k, param in self.params.items()}
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         """Blocks and the goal (x, y, θ) in the local frame (start at the origin facing +x)."""
         raise NotImplementedError
 
     def check(self, p: dict[str, float]) -> None:
-        """Refuse values no world can be built from (names the parameter)."""
+        """Refuse values outside their parameter's domain (names the parameter)."""
         for k, v in p.items():
-            if k in _INT_PARAMS and (v != int(v) or v < 1):
+            domain = self.params[k].domain
+            if domain == "count" and (v != int(v) or v < 1):
                 raise InputError(f"world {self.name}: {k} must be a positive integer, got {v}")
-            if k in ("jitter",) and not 0.0 <= v < 1.0:
-                raise InputError(f"world {self.name}: jitter must lie in [0, 1), got {v}")
+            if domain == "fraction" and not 0.0 <= v < 1.0:
+                raise InputError(f"world {self.name}: {k} must lie in [0, 1), got {v}")
             if v < 0.0:
                 raise InputError(f"world {self.name}: {k} must be >= 0, got {v}")
-        for k in ("depth", "width", "landing", "cell", "size"):
-            if k in p and p[k] <= 0.0:
-                raise InputError(f"world {self.name}: {k} must be > 0, got {p[k]}")
+            if domain == "length" and v <= 0.0:
+                raise InputError(f"world {self.name}: {k} must be > 0, got {v}")
 
 
 _ENDS = {
-    "landing": (1.0, "length of the start and end landings [m]"),
-    "yaw": (0.5, "the world's heading is drawn in [-yaw, yaw] [rad]"),
+    "landing": Param(1.0, "length of the start and end landings [m]", "length"),
+    "yaw": Param(0.5, "the world's heading is drawn in [-yaw, yaw] [rad]"),
 }
 """The parameters every kind has: the landings at both ends and the heading range."""
 _OVERLAP = 1e-3
@@ -172,26 +188,26 @@ def _stair_draws(p: dict[str, float], rng: np.random.Generator) -> tuple[list[fl
 class _Stairs(_Kind):
     """A kind of staircase: count, rise, depth, width and jitter of its stairs."""
 
-    params: ClassVar[dict[str, tuple[float, str]]] = {
-        "count": (5, "number of stairs"),
-        "rise": (0.05, "nominal rise of a stair [m]"),
-        "depth": (0.45, "nominal depth of a tread [m]"),
-        "width": (1.5, "width of the staircase [m]"),
-        "jitter": (0.2, "each rise and depth is drawn within ±jitter of nominal (fraction)"),
+    params: ClassVar[dict[str, Param]] = {
+        "count": Param(5, "number of stairs", "count"),
+        "rise": Param(0.05, "nominal rise of a stair [m]"),
+        "depth": Param(0.45, "nominal depth of a tread [m]", "length"),
+        "width": Param(1.5, "width of the staircase [m]", "length"),
+        "jitter": Param(
+            0.2, "each rise and depth is drawn within ±jitter of nominal (fraction)", "fraction"
+        ),
         **_ENDS,
     }
 
 
-def _with_defaults(
-    params: dict[str, tuple[float, str]], **changes: float | tuple[float, str]
-) -> dict[str, tuple[float, str]]:
-    """``params`` with some defaults changed (their descriptions kept) and new ones added.
+def _with_defaults(params: dict[str, Param], **changes: float | Param) -> dict[str, Param]:
+    """``params`` with some defaults changed (description and domain kept) and new ones added.
 
-    A change is a default (an existing parameter) or (default, description) (a new one).
+    A change is a default (an existing parameter) or a :class:`Param` (a new one).
     """
     out = dict(params)
     for k, v in changes.items():
-        out[k] = v if isinstance(v, tuple) else (float(v), params[k][1])
+        out[k] = v if isinstance(v, Param) else params[k]._replace(default=float(v))
     return out
 
 
@@ -217,7 +233,7 @@ class StairsDown(_Stairs):
 class UpDown(_Stairs):
     name = "up-down"
     description = "stairs up to a platform and down the other side"
-    params = _with_defaults(_Stairs.params, top=(1.0, "length of the top platform [m]"))
+    params = _with_defaults(_Stairs.params, top=Param(1.0, "length of the top platform [m]"))
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
         n = int(p["count"])
@@ -232,7 +248,7 @@ class TurningStairs(_Stairs):
     name = "turning-stairs"
     description = "a staircase up that turns by `turn` per stair, left or right (seeded)"
     params = _with_defaults(
-        _Stairs.params, count=6, depth=0.5, turn=(0.12, "heading change per stair [rad]")
+        _Stairs.params, count=6, depth=0.5, turn=Param(0.12, "heading change per stair [rad]")
     )
 
     def layout(self, p: dict[str, float], rng: np.random.Generator) -> Layout:
@@ -262,11 +278,11 @@ class TurningStairs(_Stairs):
 class RandomHeights(_Kind):
     name = "random-heights"
     description = "a field of square cells of random heights"
-    params: ClassVar[dict[str, tuple[float, str]]] = {
-        "count": (8, "cells along the walk"),
-        "rows": (3, "cells across"),
-        "cell": (0.5, "side of a cell [m]"),
-        "rise": (0.06, "largest height difference between neighbouring cells [m]"),
+    params: ClassVar[dict[str, Param]] = {
+        "count": Param(8, "cells along the walk", "count"),
+        "rows": Param(3, "cells across", "count"),
+        "cell": Param(0.5, "side of a cell [m]", "length"),
+        "rise": Param(0.06, "largest height difference between neighbouring cells [m]"),
         **_ENDS,
     }
 
@@ -291,13 +307,13 @@ class RandomHeights(_Kind):
 class SteppingStones(_Kind):
     name = "stepping-stones"
     description = "two staggered rows of square stones, one per foot"
-    params: ClassVar[dict[str, tuple[float, str]]] = {
-        "count": (6, "stones per row"),
-        "size": (0.4, "side of a stone [m]"),
-        "gap": (0.1, "gap between consecutive stones of a row [m]"),
-        "spread": (0.0, "lateral gap between the two rows (before jitter) [m]"),
-        "jitter": (0.02, "each stone is displaced by up to this in x and y [m]"),
-        "rise": (0.03, "each stone's height is drawn in [-rise, rise] [m]"),
+    params: ClassVar[dict[str, Param]] = {
+        "count": Param(6, "stones per row", "count"),
+        "size": Param(0.4, "side of a stone [m]", "length"),
+        "gap": Param(0.1, "gap between consecutive stones of a row [m]"),
+        "spread": Param(0.0, "lateral gap between the two rows (before jitter) [m]"),
+        "jitter": Param(0.02, "each stone is displaced by up to this in x and y [m]"),
+        "rise": Param(0.03, "each stone's height is drawn in [-rise, rise] [m]"),
         **_ENDS,
     }
 

@@ -60,11 +60,21 @@ def test_unknown_kind_and_parameter_name_the_valid_choices() -> None:
         generate("stairs", 0)
     with pytest.raises(InputError, match="unknown parameter.*ris.*parameters: count, rise"):
         generate("stairs-up", 0, {"ris": 0.1})
-    with pytest.raises(InputError, match="count must be a positive integer"):
-        generate("stairs-up", 0, {"count": 2.5})
     with pytest.raises(InputError, match="NAME=VALUE"):
         parse_param("rise")
     assert parse_param("rise=0.07") == ("rise", 0.07)
+
+
+def test_a_value_outside_its_parameters_domain_is_refused() -> None:
+    with pytest.raises(InputError, match="count must be a positive integer"):
+        generate("stairs-up", 0, {"count": 2.5})
+    with pytest.raises(InputError, match="jitter must lie in \\[0, 1\\), got 1.0"):
+        generate("stairs-up", 0, {"jitter": 1.0})  # a fraction of the nominal
+    with pytest.raises(InputError, match="cell must be > 0"):
+        generate("random-heights", 0, {"cell": 0.0})
+    with pytest.raises(InputError, match="gap must be >= 0"):
+        generate("stepping-stones", 0, {"gap": -0.1})
+    generate("stepping-stones", 0, {"gap": 3.0, "jitter": 1.2})  # in m, below half the gap
 
 
 def test_write_is_atomic_and_refuses_a_missing_folder(tmp_path: Path) -> None:
