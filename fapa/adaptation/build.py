@@ -14,7 +14,18 @@ from dataclasses import replace
 import numpy as np
 
 from fapa.adaptation.geometry import Geometry
-from fapa.adaptation.problem import DS, SS, TH, FapaParams, FapaProblem, X, Y, Z, footstep_values
+from fapa.adaptation.problem import (
+    DS,
+    SS,
+    TH,
+    AdaptInput,
+    FapaParams,
+    FapaProblem,
+    X,
+    Y,
+    Z,
+    footstep_values,
+)
 from fapa.adaptation.transition import SumWeights
 from fapa.errors import InputError, PlanError
 from fapa.mpc import LipState, MpcParams, frame_state
@@ -44,8 +55,8 @@ def check_plans(plan: Plan, candidate: Plan) -> None:
 
 def timing_bounds(lb: np.ndarray, ub: np.ndarray, b: GaitBounds) -> None:
     """Timings (13): T_ds and T_ss of every footstep within the robot's bounds."""
-    lb[:, DS], ub[:, DS] = b.t_ds_min, b.t_ds_max
-    lb[:, SS], ub[:, SS] = b.t_ss_min, b.t_ss_max
+    lb[:, DS], ub[:, DS] = b.t_ds.low, b.t_ds.high
+    lb[:, SS], ub[:, SS] = b.t_ss.low, b.t_ss.high
 
 
 def current_footstep_bounds(
@@ -77,14 +88,14 @@ def current_footstep_bounds(
         fix(0, c)
     if in_ss:  # (19)
         fix(0, DS)
-        lo = max(b.t_ss_min, tau + dt - cur[0, DS])
-        if lo > b.t_ss_max:
+        lo = max(b.t_ss.low, tau + dt - cur[0, DS])
+        if lo > b.t_ss.high:
             fix(0, SS)
         else:
             lb[0, SS] = lo
     else:
-        lo = max(b.t_ds_min, tau + dt)
-        if lo > b.t_ds_max:
+        lo = max(b.t_ds.low, tau + dt)
+        if lo > b.t_ds.high:
             fix(0, DS)
         else:
             lb[0, DS] = lo
@@ -112,7 +123,7 @@ def preview_tail(plan: Plan, first: int, earliest: float, horizon: float) -> int
 def nlp_sizes(plan: Plan, b: GaitBounds, mp: MpcParams, horizon: int) -> set[tuple[int, int]]:
     """Every (subplan size, tail) an adaptation along ``plan`` can need."""
     n_steps = len(plan.steps)
-    shortest = b.t_ds_min + b.t_ss_min
+    shortest = b.t_ds.low + b.t_ss.low
     keys: set[tuple[int, int]] = set()
     for l in range(1, n_steps):
         n = min(horizon, n_steps - 1 - l) + 1
@@ -134,15 +145,13 @@ class ProblemBuilder:
 
     def build(
         self,
-        state: LipState,
-        plan: Plan,
-        candidate: Plan,
-        t: float,
+        at: AdaptInput,
         params: FapaParams,
         free_heights: bool,
         patches: Sequence[int] | None = None,
     ) -> FapaProblem:
-        """The problem at time t [s]; ``free_heights``: (14)'s heights left to big-M (17)."""
+        """The problem of an adaptation; ``free_heights``: (14)'s heights left to big-M (17)."""
+        state, plan, candidate, t = at.state, at.plan, at.candidate, at.t
         check_plans(plan, candidate)
         mp, b, geo = self.mpc_params, self.bounds, self.geometry
         n_steps = len(plan.steps)

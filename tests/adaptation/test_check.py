@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from fapa.adaptation import make_fapa
+from fapa.adaptation import AdaptInput, make_fapa
 from fapa.mpc import LipState, build_problem
 from fapa.plan import kinematic_margin
 
@@ -77,16 +77,16 @@ def test_an_adapted_subplan_satisfies_the_constraints_12_to_20(template, scenes,
             if j == len(case.plan.steps) - 1:
                 assert f.t_ss == before[i].t_ss
             elif not (i == 0 and f.t_ss == before[0].t_ss):
-                assert b.t_ss_min - TOL <= f.t_ss <= b.t_ss_max + TOL
+                assert b.t_ss.contains(f.t_ss, TOL)
             if not (i == 0 and f.t_ds == before[0].t_ds):
-                assert b.t_ds_min - TOL <= f.t_ds <= b.t_ds_max + TOL
+                assert b.t_ds.contains(f.t_ds, TOL)
             if i == 0:
                 continue
             # (12): kinematic region, height and yaw changes.
             prev = sub[i - 1]
             assert kinematic_margin(prev, f, template) >= -TOL
-            assert b.dz_min - TOL <= f.z - prev.z <= b.dz_max + TOL
-            assert b.dtheta_min - TOL <= f.theta - prev.theta <= b.dtheta_max + TOL
+            assert b.dz.contains(f.z - prev.z, TOL)
+            assert b.dtheta.contains(f.theta - prev.theta, TOL)
             # (14): the candidate footstep's patch, at its height.
             cand = case.candidate.steps[j]
             patch = world.patch_at((cand.x, cand.y), z=cand.z)
@@ -103,7 +103,7 @@ def test_the_check_rejects_a_changed_fixed_entry_a_footstep_off_its_patch_or_inf
     world, plan = scenes["two-patches"]
     t, st = nominal("two-patches", plan, params)[300]
     fapa = solvers["two-patches"]["f-fapa"]
-    problem = fapa.build(st, plan, plan, t)
+    problem = fapa.build(AdaptInput(st, plan, plan, t))
     current = problem.current_subplan
     why, margins = fapa.check(problem, current)
     assert why == "" and margins is not None and margins.min() >= 0.0
@@ -113,11 +113,13 @@ def test_the_check_rejects_a_changed_fixed_entry_a_footstep_off_its_patch_or_inf
     raised[i] = type(f)(f.x, f.y, f.z + 0.01, f.theta, f.t_ds, f.t_ss, f.side)
     why, margins = fapa.check(problem, raised)  # F-FAPA: the heights are fixed by (14)
     assert why == "a fixed component changed" and margins is None
-    free = make_fapa(template, world, params, "v-fapa", "bonmin").build(st, plan, plan, t)
+    free = make_fapa(template, world, params, "v-fapa", "bonmin").build(
+        AdaptInput(st, plan, plan, t)
+    )
     why, margins = fapa.check(free, raised)  # the big-M problem: heights are variables
     assert why == f"footstep {problem.l + i}: off patch {free.patches[i - 1]} (14)"
     assert margins is None
     pushed = LipState(st.com, st.com_velocity + [3.0, -2.0, 0.0], st.zmp)
-    problem = fapa.build(pushed, plan, plan, t)
+    problem = fapa.build(AdaptInput(pushed, plan, plan, t))
     why, margins = fapa.check(problem, current)
     assert "IS-MPC infeasible" in why and margins is not None and margins.min() < 0.0
