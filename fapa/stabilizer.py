@@ -82,12 +82,18 @@ class StabilizerGains:
         estimate_share: share of the way from the reference to the estimate,
             horizontally, of the state IS-MPC and FAPA start from [-], in [0, 1]
             (1: the estimate; 0: the reference pendulum; module docstring).
+        force_difference_gain, force_difference_leak, force_difference_limit:
+            the foot force difference control of the full body
+            (:class:`fapa.force_difference.ForceDifferenceGains`; gain 0: off).
     """
 
     dcm_gain: float = 5.0
     dcm_bound: float = 0.02
     push_threshold: float = 0.02
     estimate_share: float = 1.0
+    force_difference_gain: float = 0.0
+    force_difference_leak: float = 1.0
+    force_difference_limit: float = 0.01
 
 
 def stabilizer_gains(robot_extra: dict[str, Any], robot_name: str) -> StabilizerGains:

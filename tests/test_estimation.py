@@ -172,3 +172,22 @@ def test_the_localization_meets_the_history_entry_nearest_its_stamp(talos):
         assert est._nearest(h[0]) is h
         expected = min(history, key=lambda e: abs(e[0] - (h[0] + 0.5 * DT)))
         assert est._nearest(h[0] + 0.5 * DT) is expected
+
+
+def test_leveling_finds_the_imus_tilt_error_from_two_flat_soles(talos):
+    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=4)
+    com0 = plant.true_com()[0]
+    ref = WholeBodyReference(com=com0, com_velocity=np.zeros(3), left=LEFT, right=RIGHT)
+    for _ in range(150):
+        plant.step(ref, DT)
+    bias = plant.sensors._bias["orientation"][:2]  # the truth, read to score the estimate
+    assert np.linalg.norm(bias) > 3e-3  # this seed draws a tilt of more than 3 mrad
+    assert np.linalg.norm(plant.estimator.tilt - bias) < 1e-3
+
+
+def test_an_imu_tilt_within_its_accuracy_does_not_topple_the_first_steps():
+    # seed 4 draws 3.5 mrad of roll error: without leveling and the force difference
+    # control the stiff ankles pressed both soles onto an edge and Talos fell at 2.3 s
+    s = run(RunConfig(scene="empty", plant="talos", adapt="none", pushes=(), seed=4, duration=4.0))
+    assert s.summary["outcome"] == "completed"
+    assert s.summary["steps_taken"] >= 3

@@ -374,11 +374,11 @@ def test_the_papers_push_is_survived_on_talos_with_f_fapa_and_without_it_talos_f
 
 
 def test_the_estimator_attributes_a_push_to_external_forces(talos):
-    from fapa.walk import PUSH_WINDOW
     from fapa.scene import load_scene
     from fapa.sim.fullbody_run import FullBodyRunPlant
     from fapa.sim.push import make_push
     from fapa.stabilizer import stabilizer_gains
+    from fapa.walk import PUSH_WINDOW
 
     scene = load_scene("empty")
     _, plan = scene.build(talos)

@@ -5,7 +5,11 @@ linear filters by taking the orientation from the IMU:
 
 1. contacts: the ankle F/T normal force with hysteresis (:class:`ContactDetector`);
 2. orientation: the IMU's filtered orientation, its yaw drift removed by a
-   slow fusion with the localization yaw;
+   slow fusion with the localization yaw, and its roll and pitch error by
+   leveling: the terrain's patches are horizontal, so two loaded soles are
+   flat, and the tilt their orientation shows through the encoders is the
+   IMU's error (a datasheet's ±0.25° attitude accuracy is 4 mrad; 3 mrad of
+   it had the stiff ankle servos press both soles onto an edge);
 3. base translation: a Kalman filter (position, velocity) driven by the
    accelerometer and corrected by leg odometry — every sole in contact is
    anchored where it touched down, so base = anchor − (sole − base) from the
@@ -59,6 +63,9 @@ class EstimatorParams:
         com_disturbance_walk: random walk of the unknown CoM acceleration [m/s²/√s].
         com_position_noise: kinematic CoM position noise [m].
         com_velocity_noise: kinematic CoM velocity noise [m/s].
+        leveling_time: time constant with which the soles' apparent tilt
+            corrects the IMU's roll and pitch [s].
+        leveling_load: share of the weight each sole must carry for it [-].
     """
 
     contact_on: float = 0.15
@@ -71,6 +78,8 @@ class EstimatorParams:
     com_disturbance_walk: float = 20.0
     com_position_noise: float = 0.002
     com_velocity_noise: float = 0.05
+    leveling_time: float = 0.5
+    leveling_load: float = 0.25
 
     @classmethod
     def from_table(cls, table: dict[str, Any], where: str) -> EstimatorParams:
@@ -187,6 +196,8 @@ class StateEstimator:
         self._lift_off = [0.0, 0.0]
         self._offset = np.zeros(3)
         self._yaw_offset = 0.0
+        self._tilt = np.zeros(2)
+        """Estimated roll and pitch error of the IMU's orientation [rad] (world axes)."""
         self._history: deque[tuple[float, np.ndarray, float]] = deque(maxlen=64)
         self._started = False
         self.unexplained_velocity = np.zeros(3)
@@ -195,12 +206,34 @@ class StateEstimator:
     # -- pieces ----------------------------------------------------------------
 
     def _orientation(self, quat: np.ndarray) -> np.ndarray:
-        """IMU orientation with its estimated yaw offset removed (w, x, y, z)."""
+        """IMU orientation with its estimated yaw offset and tilt removed (w, x, y, z)."""
         half = 0.5 * self._yaw_offset
         dz = np.array([math.cos(half), 0.0, 0.0, math.sin(half)])
         out = np.empty(4)
         mujoco.mju_mulQuat(out, dz, quat)
+        angle = math.hypot(self._tilt[0], self._tilt[1])
+        if angle > 0.0:
+            level = np.empty(4)
+            mujoco.mju_axisAngle2Quat(
+                level, np.array([-self._tilt[0], -self._tilt[1], 0.0]) / angle, angle
+            )
+            mujoco.mju_mulQuat(out, level, out.copy())
         return out
+
+    @property
+    def tilt(self) -> np.ndarray:
+        """The estimated roll and pitch error of the IMU's orientation (2,) [rad]."""
+        return self._tilt.copy()
+
+    def _level(self, body: BodyKinematics, normal: np.ndarray, contacts: tuple[bool, bool]) -> None:
+        """Move the tilt estimate toward the mean tilt of the soles when both are loaded."""
+        p = self.params
+        if not all(contacts) or float(min(normal)) < p.leveling_load * self.mass * GRAVITY:
+            return
+        # a sole turned by a small roll φ and pitch θ has its normal at (θ, −φ, 1)
+        up = body.sole_rotations[:, :, 2]
+        tilt = np.array([-(up[0, 1] + up[1, 1]), up[0, 0] + up[1, 0]]) / 2.0
+        self._tilt = self._tilt + min(1.0, self.dt / p.leveling_time) * tilt
 
     def _start(self, r: SensorReadings, soles: np.ndarray) -> None:
         loc = r.localization
@@ -267,6 +300,7 @@ class StateEstimator:
             contacts = self.contact.update(normal)
         quat = self._orientation(r.orientation)
         body = self.kin.evaluate(quat, r.q, r.gyro, r.dq)
+        self._level(body, normal, contacts)
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat)
         acc_world = rot.reshape(3, 3) @ r.accelerometer + _G

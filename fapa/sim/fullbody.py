@@ -41,6 +41,7 @@ from fapa.errors import InputError, SolverError
 from fapa.estimation.estimator import StateEstimator, estimator_params
 from fapa.estimation.kinematics import RobotKinematics
 from fapa.feedforward import InverseDynamics
+from fapa.force_difference import ForceDifference, ForceDifferenceGains
 from fapa.kinematics import (
     SoleReference,
     WholeBodyController,
@@ -53,6 +54,7 @@ from fapa.kinematics import (
 from fapa.robot import RobotParams
 from fapa.sim import mjcf
 from fapa.sim.sensors import FT_SITES, Sensing, SensorSuite, sensing_params
+from fapa.stabilizer import stabilizer_gains
 from fapa.world import Block
 
 log = logging.getLogger(__name__)
@@ -242,6 +244,13 @@ class FullBodyPlant:
             (cfg.left_sole_body, cfg.right_sole_body),
             self.controller.gains.feedforward_smoothing,
         )
+        g = stabilizer_gains(robot.extra, robot.name)
+        self.force_difference = ForceDifference(
+            ForceDifferenceGains(
+                g.force_difference_gain, g.force_difference_leak, g.force_difference_limit
+            )
+        )
+        """The stance soles' height difference (foot force difference control)."""
         self._pushes: list[_PushState] = []
         self._warnings_seen = self.data.warning.number.copy()
         self.mujoco_warnings: list[str] = []
@@ -556,6 +565,8 @@ class FullBodyPlant:
         """
         est, enc = self.estimate, self.readings.q
         self._schedule_servos(ref.support, enc)
+        share = self.feedforward.load_split(ref)[0]
+        ref = self.force_difference.update(ref, self.readings.wrenches[:, 2], share, dt_control)
         sol = self.controller.solve(est.qpos, ref, dt_control)
         qdot = sol.velocity
         self.qdot_desired = qdot
