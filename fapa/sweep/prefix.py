@@ -159,13 +159,18 @@ def _continue(session: Session, pushes: tuple[Push, ...]) -> tuple[str, Any]:
         ours.close()
         _die_with_parent()
         try:
-            session.set_pushes(pushes)
-            session.advance()
-            out: tuple[str, Any] = ("ok", session.finish().summary)
-        except BaseException as exc:
-            out = ("raise", exc)
-        theirs.send(out)
-        os._exit(0)
+            try:
+                session.set_pushes(pushes)
+                session.advance()
+                out: tuple[str, Any] = ("ok", session.finish().summary)
+            except BaseException as exc:
+                out = ("raise", exc)
+            try:
+                theirs.send(out)
+            except BaseException as exc:  # an answer that does not pickle
+                theirs.send(("raise", RuntimeError(f"{type(exc).__name__}: {exc}")))
+        finally:
+            os._exit(0)  # never back into the prefix's loop
     theirs.close()
     try:
         out = ours.recv()
