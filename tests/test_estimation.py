@@ -47,12 +47,18 @@ def test_an_unknown_constant_acceleration_is_identified():
     np.testing.assert_allclose(kf.x[2], d, atol=0.02)
 
 
-def test_standing_still_the_estimate_matches_the_truth(talos):
-    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=3)
+def _stood(talos, seed: int, ticks: int) -> FullBodyPlant:
+    """Talos standing still on its noisy sensors for ``ticks`` control ticks."""
+    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=seed)
     com0 = plant.true_com()[0]
     ref = WholeBodyReference(com=com0, com_velocity=np.zeros(3), left=LEFT, right=RIGHT)
-    for _ in range(100):
+    for _ in range(ticks):
         plant.step(ref, DT)
+    return plant
+
+
+def test_standing_still_the_estimate_matches_the_truth(talos):
+    plant = _stood(talos, seed=3, ticks=100)
     c, v = plant.true_com()
     ce, ve = plant.measured_com()
     assert np.linalg.norm(ce - c) < 0.004  # encoder and IMU biases: a few mm
@@ -175,11 +181,7 @@ def test_the_localization_meets_the_history_entry_nearest_its_stamp(talos):
 
 
 def test_leveling_finds_the_imus_tilt_error_from_two_flat_soles(talos):
-    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=4)
-    com0 = plant.true_com()[0]
-    ref = WholeBodyReference(com=com0, com_velocity=np.zeros(3), left=LEFT, right=RIGHT)
-    for _ in range(150):
-        plant.step(ref, DT)
+    plant = _stood(talos, seed=4, ticks=150)
     bias = plant.sensors._bias["orientation"][:2]  # the truth, read to score the estimate
     assert np.linalg.norm(bias) > 3e-3  # this seed draws a tilt of more than 3 mrad
     assert np.linalg.norm(plant.estimator.tilt - bias) < 1e-3
