@@ -165,11 +165,11 @@ def fapa_calls() -> Iterator[list[float]]:
         calls.extend(loop.solve_ms)
         return summary(loop)
 
-    AdaptationLoop.summary = keep  # type: ignore[method-assign]
+    AdaptationLoop.summary = keep  # type: ignore[method-assign]  # collects the calls, restored below
     try:
         yield calls
     finally:
-        AdaptationLoop.summary = summary  # type: ignore[method-assign]
+        AdaptationLoop.summary = summary  # type: ignore[method-assign]  # the original
 
 
 def one_run(scene: str, method: str, magnitude: float, direction=DIRECTION) -> dict[str, Any]:

@@ -16,7 +16,7 @@ import sys
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from fapa.errors import InputError
 
@@ -31,7 +31,7 @@ MAX_SIM_TIME = 3600.0
 """Longest simulated time of a run, push time or plan phase [s]."""
 
 
-def is_number(v: object) -> bool:
+def is_number(v: object) -> TypeGuard[int | float]:
     """Whether v is an int or a float (not a bool)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -50,9 +50,9 @@ def number(
     Raises:
         error: not a number, not finite, or outside the range (names ``where``).
     """
-    if not is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]  # is_number checked
+    if not is_number(value) or not math.isfinite(float(value)):
         raise error(f"{where}: expected a finite number, got {value!r}")
-    x = float(value)  # type: ignore[arg-type]  # is_number checked above
+    x = float(value)
     below = lo is not None and (x <= lo if lo_open else x < lo)
     if below or (hi is not None and x > hi):
         raise error(f"{where}: must be in {_range(lo, hi, lo_open)}, got {x:g}")

@@ -19,7 +19,7 @@ from typing import Any
 
 from fapa import atomic
 from fapa.errors import FapaError, InputError
-from fapa.sim.push import PUSH_FORMAT, parse_push
+from fapa.sim.push import PUSH_FORMAT, Push, parse_push
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 MAX_WORKERS = 256
@@ -265,7 +265,7 @@ def _run_config(args: argparse.Namespace) -> Any:
     default_run = all(
         v is None for v in (args.scene, args.plant, args.robot, args.adapt, args.duration)
     )
-    pushes = tuple(args.push or ())
+    pushes: tuple[Push, ...] = tuple(args.push or ())  # argparse's type=_push made them
     if args.no_push and pushes:
         raise InputError("--no-push: contradicts --push")
     if not pushes and default_run and not args.no_push:
@@ -290,7 +290,7 @@ def _run_config(args: argparse.Namespace) -> Any:
         robot=None if args.robot is None else _choice(args.robot, "", "--robot"),
         adapt=adapt,
         fapa_solver=_choice(args.fapa_solver, "default", "--fapa-solver"),
-        pushes=pushes,  # type: ignore[arg-type]  # argparse's type=_push yields Push objects
+        pushes=pushes,
         duration=args.duration,
         rrd=rrd,
         summary=args.summary,

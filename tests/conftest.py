@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from fapa.robot import RobotParams, load_robot
-from fapa.scene import load_scene
+from fapa.scene import Scene, load_scene
 
 
 @pytest.fixture(scope="session")
@@ -24,5 +24,5 @@ def g1() -> RobotParams:
 
 
 @pytest.fixture(scope="session")
-def scenes(template: RobotParams):  # type: ignore[no-untyped-def]
+def scenes(template: RobotParams) -> dict[str, Scene]:
     return {n: load_scene(n).build(template) for n in ("empty", "two-patches", "stairs")}

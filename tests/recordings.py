@@ -7,6 +7,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,7 @@ def tick_at(t: float, plan: Plan, full_body: bool) -> TickRecord:
         SoleFrame("left", left.position + lift, left.theta, not swing),
         SoleFrame("right", right.position, right.theta, True),
     )
-    extra: dict[str, object] = {}
+    extra: dict[str, Any] = {}
     if full_body:
         extra = {
             "sole_measured": soles,
@@ -93,16 +94,16 @@ def tick_at(t: float, plan: Plan, full_body: bool) -> TickRecord:
         mpc_solve_ms=0.4 + 0.1 * math.cos(t),
         margins=np.array([0.05, 0.02, 0.01]),
         com_reference=com + 0.001,
-        **extra,  # type: ignore[arg-type]
+        **extra,
     )
 
 
-def record_small_run(path: Path, full_body: bool = True, **kwargs: object) -> Path | None:
+def record_small_run(path: Path, full_body: bool = True, **kwargs: Any) -> Path | None:
     world = small_world()
     plan = small_plan(world)
     meshes = [cube("base_link", 0.1, (0.8, 0.8, 0.8, 1.0)), cube("torso/2", 0.15, (1, 0, 0, 1))]
     names = [m.name for m in meshes]
-    with RunRecorder(path, foot_length=FOOT_LENGTH, foot_width=FOOT_WIDTH, **kwargs) as rec:  # type: ignore[arg-type]
+    with RunRecorder(path, foot_length=FOOT_LENGTH, foot_width=FOOT_WIDTH, **kwargs) as rec:
         rec.log_world(world)
         rec.log_candidate_plan(plan)
         rec.log_robot_meshes(meshes)

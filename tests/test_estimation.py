@@ -117,7 +117,7 @@ def _corrupting(plant: FullBodyPlant):
             for name, value in saved.items():
                 getattr(data, name)[...] = value
 
-    plant.control = corrupted  # type: ignore[method-assign]
+    plant.control = corrupted  # type: ignore[method-assign]  # wraps this plant's control only
 
 
 def test_the_controller_reads_the_sensors_only(talos):

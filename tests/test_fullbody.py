@@ -9,7 +9,7 @@ import pytest
 from helpers import assert_landed_on_plan, landings
 
 from fapa.errors import InputError
-from fapa.kinematics import SoleReference, WholeBodyReference
+from fapa.kinematics import SoleReference, Support, WholeBodyReference
 from fapa.robot import GRAVITY
 from fapa.sim.fullbody import FullBodyPlant
 
@@ -97,7 +97,7 @@ class _Walk:
         for j, (side, _, to) in enumerate(self.steps):
             if j < i or (j == i and phase == "end"):
                 feet[side] = SoleReference(to)
-        support = "double"
+        support: Support = "double"
         if phase == "ss":
             side, p0, p1 = self.steps[i]
             sh = 10 * s**3 - 15 * s**4 + 6 * s**5
@@ -108,7 +108,7 @@ class _Walk:
             vel_sw[2] += self.h * math.pi * math.sin(2 * math.pi * s) / self.t_ss
             feet[side] = SoleReference(pos, 0.0, vel_sw)
             support = "left" if side == "right" else "right"
-        return WholeBodyReference(com, vel, feet["left"], feet["right"], support)  # type: ignore[arg-type]
+        return WholeBodyReference(com, vel, feet["left"], feet["right"], support)
 
     def landing_time(self, j):
         """Middle of the double support after step j lands [s]."""

@@ -165,7 +165,7 @@ def test_bad_inputs_are_rejected(controller, standing):
     with pytest.raises(InputError, match="qpos"):
         controller.solve(standing[:10], ref, 0.01)
     with pytest.raises(InputError, match="support"):
-        WholeBodyReference(np.zeros(3), np.zeros(3), LEFT, RIGHT, support="both")  # type: ignore[arg-type]
+        WholeBodyReference(np.zeros(3), np.zeros(3), LEFT, RIGHT, support="both")  # type: ignore[arg-type]  # the invalid value under test
     with pytest.raises(InputError, match="3 finite"):
         SoleReference(np.zeros(2))
     with pytest.raises(InputError, match="ZMP"):

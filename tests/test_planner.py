@@ -187,7 +187,9 @@ def test_scene_generator_planner(tmp_path: Path, template: RobotParams) -> None:
         load_scene(_scene(tmp_path, blocks, 'generator = "planner"\ngoal = [1]')).build(template)
 
 
-def test_cli_run_refuses_a_world_without_route(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_cli_run_refuses_a_world_without_route(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = _scene(tmp_path, GAP_BLOCKS, 'generator = "planner"\ngoal = [2.3, 0.0]')
     code = main(["run", "--scene", str(path), "--plant", "template", "--no-rrd", "--no-push"])
     err = capsys.readouterr().err.strip()

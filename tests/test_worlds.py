@@ -87,7 +87,9 @@ def test_write_is_atomic_and_refuses_a_missing_folder(tmp_path: Path) -> None:
         write_scene(generate("stepping-stones", 1), tmp_path / "missing" / "w.toml")
 
 
-def test_cli_world_writes_the_file_and_refuses_bad_input(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_cli_world_writes_the_file_and_refuses_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "s.toml"
     code = main(["world", "up-down", "--seed", "4", "--out", str(out), "--param", "count=3"])
     assert code == 0 and out.is_file()
@@ -103,7 +105,7 @@ def test_cli_world_writes_the_file_and_refuses_bad_input(tmp_path: Path, capsys)
         assert needle in err and err.count("\n") == 0
 
 
-def test_cli_lists_the_kinds(capsys) -> None:  # type: ignore[no-untyped-def]
+def test_cli_lists_the_kinds(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["worlds"]) == 0
     listing = capsys.readouterr().out
     assert all(k in listing for k in KINDS) and "rise=0.05" in listing
@@ -111,7 +113,9 @@ def test_cli_lists_the_kinds(capsys) -> None:  # type: ignore[no-untyped-def]
     assert capsys.readouterr().out == listing
 
 
-def test_world_with_a_gap_wider_than_any_step_is_refused(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_world_with_a_gap_wider_than_any_step_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "gap.toml"
     assert main(["world", "stepping-stones", "--out", str(out), "--param", "gap=0.9"]) == 0
     capsys.readouterr()

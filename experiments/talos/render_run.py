@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -42,7 +43,7 @@ def main() -> None:
     renderer: list[mujoco.Renderer] = []
     original = FullBodyRunPlant.step
 
-    def step(self: FullBodyRunPlant, command, dt):  # type: ignore[no-untyped-def]
+    def step(self: FullBodyRunPlant, command: Any, dt: float) -> None:
         original(self, command, dt)
         p = self.plant
         if not renderer:
@@ -60,7 +61,7 @@ def main() -> None:
             renderer[0].update_scene(p.data, cam)
             frames.append(renderer[0].render().copy())
 
-    FullBodyRunPlant.step = step  # type: ignore[method-assign]
+    FullBodyRunPlant.step = step  # type: ignore[method-assign]  # renders after each physics tick
     cfg = RunConfig(
         scene=args.scene,
         plant=DEFAULT_PLANT,
