@@ -22,6 +22,12 @@ linear filters by taking the orientation from the IMU:
    f_ext / m the unknown acceleration, as SEROW's CoM estimator) and
    corrected by the CoM of the kinematic model at the estimated base.
 
+The encoders are read ``encoder_latency`` late (a datasheet figure the
+robot knows): they are extrapolated by that much with their velocity. A
+swing sole descending a step at 0.45 m/s is otherwise estimated 0.9 mm
+higher than it is, meets the lower step early and at speed, and throws the
+robot off its stance sole.
+
 Nothing here reads the simulation: the input is :class:`SensorReadings`.
 """
 
@@ -29,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import mujoco
@@ -165,6 +171,7 @@ class StateEstimator:
         params: noise and time constants.
         dt: estimator period [s] (the control period).
         sole: the sole rectangle (length, width) [m], centred on the sole sites.
+        encoder_latency: how late the encoders are read [s] (compensated).
     """
 
     def __init__(
@@ -174,8 +181,10 @@ class StateEstimator:
         params: EstimatorParams,
         dt: float,
         sole: tuple[float, float],
+        encoder_latency: float = 0.0,
     ) -> None:
         self.kin = kinematics
+        self.encoder_latency = encoder_latency
         self._sole_half = 0.5 * np.asarray(sole, dtype=float)
         # how an acceleration over one period moves (position, velocity[, disturbance])
         self._accel_effect = np.array([0.5 * dt * dt, dt])
@@ -288,6 +297,8 @@ class StateEstimator:
 
     def update(self, r: SensorReadings) -> Estimate:
         """The estimate after the readings of one tick."""
+        if self.encoder_latency > 0.0:
+            r = replace(r, q=r.q + self.encoder_latency * r.dq)
         normal = r.wrenches[:, 2]
         was = tuple(self.contact.state)
         if not self._started:

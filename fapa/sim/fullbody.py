@@ -314,6 +314,7 @@ class FullBodyPlant:
             estimator_params(robot.extra, robot.name),
             0.01,
             (robot.foot_length, robot.foot_width),
+            encoder_latency=self.sensors.params.encoder_position.latency,
         )
         self.readings = self.sensors.read(self.time)
         """The sensor readings of the last tick (all the controller sees)."""
