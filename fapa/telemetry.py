@@ -46,6 +46,8 @@ class TickRecord:
         contact_forces: side → (3,) sole contact force [N], the mean over the tick
             (full-body plants).
         tracking_error: name → error (e.g. ``"com"``, ``"swing"``) [m].
+        estimation_error: name → |estimate − truth| (``"com"`` [m], ``"com_velocity"``
+            [m/s], ``"capture_point"`` [m]; full-body plants, scored, never fed back).
         body_positions: (B, 3) body positions [m] (full-body plants).
         body_quaternions: (B, 4) body orientations, xyzw (full-body plants).
     """
@@ -66,5 +68,6 @@ class TickRecord:
     sole_measured: tuple[SoleFrame, ...] = ()
     contact_forces: dict[str, np.ndarray] = field(default_factory=dict)
     tracking_error: dict[str, float] = field(default_factory=dict)
+    estimation_error: dict[str, float] = field(default_factory=dict)
     body_positions: np.ndarray | None = None
     body_quaternions: np.ndarray | None = None

@@ -77,6 +77,7 @@ def tick_at(t: float, plan: Plan, full_body: bool) -> TickRecord:
             if swing
             else {"left": np.array([0, 0, 250.0]), "right": np.array([0, 0, 250.0])},
             "tracking_error": {"com": 0.001 * t, "swing": 0.002},
+            "estimation_error": {"capture_point": 0.003, "com_velocity": 0.01},
             "body_positions": np.array([com, com + np.array([0, 0, 0.3])]),
             "body_quaternions": np.array([[0, 0, 0, 1.0], [0, 0, math.sin(t), math.cos(t)]]),
         }

@@ -322,6 +322,18 @@ def test_the_estimated_com_follows_the_reference_and_the_margins_stay_open(walke
     assert margins.min() > 0.003
 
 
+def test_every_tick_records_the_estimate_against_the_truth(walked_on_empty):
+    res = walked_on_empty
+    errors = [t.estimation_error for t in res.ticks]
+    assert all(set(e) == {"com", "com_velocity", "capture_point"} for e in errors)
+    cp = np.array([e["capture_point"] for e in errors])
+    # the same scores as the summary's (which they are the per-tick values of)
+    assert np.percentile(cp, 95) == pytest.approx(
+        res.summary["estimation"]["capture_point_m"]["p95"], abs=1e-6
+    )
+    assert 0.0 < cp.max() < 0.02
+
+
 def test_it_steps_up_onto_the_platform_and_lands_on_the_plan(stepped_up):
     s = stepped_up.summary
     assert s["outcome"] == "completed", s["reason"]

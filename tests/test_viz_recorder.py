@@ -68,6 +68,8 @@ def test_the_recording_holds_the_expected_entities(recording: Path) -> None:
         "/fapa/solve_ms",
         "/fapa/failures",
         "/tracking/com",
+        "/estimation/capture_point",
+        "/estimation/com_velocity",
         "/forces/left",
         "/timing/nominal",
         "/timing/adapted",

@@ -194,6 +194,17 @@ class FullBodyRunPlant:
         s["com_velocity"].append(_norm(dv))
         s["capture"].append(_norm(dc[:2] + dv[:2] / eta))
 
+    def _last_scores(self) -> dict[str, float]:
+        """This tick's |estimate − truth|: CoM [m], CoM velocity [m/s], capture point [m]."""
+        s = self._scores
+        if not s["capture"]:
+            return {}
+        return {
+            "com": s["com"][-1],
+            "com_velocity": s["com_velocity"][-1],
+            "capture_point": s["capture"][-1],
+        }
+
     def estimation(self) -> dict[str, Any]:
         """Estimate minus truth over the run: CoM [m], CoM velocity [m/s], capture point [m]."""
         s = self._scores
@@ -243,6 +254,7 @@ class FullBodyRunPlant:
             ),
             "contact_forces": {"left": fl, "right": fr},
             "tracking_error": dict(self._errors),
+            "estimation_error": self._last_scores(),
             "body_positions": pos[idx],
             "body_quaternions": quat_wxyz[idx][:, [1, 2, 3, 0]],
         }

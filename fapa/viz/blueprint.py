@@ -3,7 +3,7 @@
 Left: the 3D scene (terrain, plans, robot) above the timing strips (nominal vs
 adapted double/single support) and, in tabs, the current plan's timing bands
 and the event log. Right: the time series (IS-MPC solve time, feasibility
-margins, FAPA solve time and failures, tracking errors, contact forces).
+margins, FAPA solve time and failures, tracking and estimation errors, contact forces).
 """
 
 from __future__ import annotations
@@ -42,7 +42,14 @@ def run_blueprint() -> rrb.Blueprint:
                 contents=["fapa/failures", "fapa/adaptations"],
             ),
         ),
-        rrb.TimeSeriesView(name="Tracking errors [m]", origin="tracking"),
+        rrb.Tabs(
+            rrb.TimeSeriesView(name="Tracking errors [m]", origin="tracking"),
+            rrb.TimeSeriesView(
+                name="Estimate − truth [m, m/s]",
+                origin="estimation",
+                plot_legend=rrb.PlotLegend(visible=True),
+            ),
+        ),
         rrb.TimeSeriesView(name="Contact normal forces [N]", origin="forces"),
     )
     return rrb.Blueprint(

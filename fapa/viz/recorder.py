@@ -3,7 +3,7 @@
 Entity tree (world frame, z up, SI units; one timeline ``sim_time`` [s]):
 ``world/*`` the terrain (:mod:`fapa.viz.terrain`), ``plan/*`` the footstep
 plans (:mod:`fapa.viz.plans`), ``robot/*`` and the series ``mpc/*``,
-``tracking/*``, ``forces/*`` per tick (:mod:`fapa.viz.ticks`),
+``tracking/*``, ``estimation/*``, ``forces/*`` per tick (:mod:`fapa.viz.ticks`),
 ``robot/body/<name>`` body meshes and poses (:mod:`fapa.viz.bodies`),
 ``timing/*`` phase lanes and bands (:mod:`fapa.viz.timing`), ``robot/push``,
 ``fapa/*`` and ``events`` (:mod:`fapa.viz.events`). The file is written under

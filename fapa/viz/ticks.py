@@ -6,7 +6,7 @@ instead of a dozen ``log`` calls. Entities: ``robot/{com, com_reference,
 com_trail, zmp, capture_point, zmp_prediction}``, ``robot/soles/{left,right}``
 (support solid, swing outlined), ``robot/contact_forces/{left,right}``,
 ``plan/moving_box`` and the series ``mpc/solve_ms``, ``mpc/margin/{x,y,z}``,
-``tracking/<name>``, ``forces/{left,right}``.
+``tracking/<name>``, ``estimation/<name>``, ``forces/{left,right}``.
 """
 
 from __future__ import annotations
@@ -89,6 +89,10 @@ class ComTrail:
         return times, strips
 
 
+_UNITS = {"com_velocity": "m/s"}
+"""The unit of a named series where it is not metres."""
+
+
 def _fill_row(r: np.ndarray, tick: TickRecord) -> None:
     """The tick's numbers into a buffer row (NaN where the tick has none)."""
     r.fill(np.nan)
@@ -155,7 +159,11 @@ class TickLog:
         self._calls = 0
         self._recorded = 0
         self._pred: list[np.ndarray | None] = []
-        self._track: dict[str, list[tuple[float, float]]] = {}
+        # per prefix (tracking, estimation): name → buffered (t, value)
+        self._series: dict[str, dict[str, list[tuple[float, float]]]] = {
+            "tracking": {},
+            "estimation": {},
+        }
         self._trail = ComTrail(trail_every, trail_seconds)
         self._log_styles(half_sole)
 
@@ -205,13 +213,8 @@ class TickLog:
             self._pred.append(np.array(zp[::stride], dtype=np.float32))
         else:
             self._pred.append(None)
-        for name, value in tick.tracking_error.items():
-            series = self._track.get(name)
-            if series is None:
-                color = TRACKING_PALETTE[len(self._track) % len(TRACKING_PALETTE)]
-                series = self._track[name] = []
-                self._sink.series(f"tracking/{entity_part(name)}", f"{name} [m]", color)
-            series.append((t, float(value)))
+        self._add_series("tracking", tick.tracking_error, t)
+        self._add_series("estimation", tick.estimation_error, t)
         if self._recorded % self._trail.every == 0:
             self._trail.sample(t, tick.com)
         if t >= self._timing.next_change_t - 1e-9:
@@ -222,6 +225,18 @@ class TickLog:
             self._bodies.log_tick_poses(t, tick.body_positions, tick.body_quaternions)
         if self._n == len(self._rows):
             self.flush()
+
+    def _add_series(self, prefix: str, values: dict[str, float], t: float) -> None:
+        """Buffer the named values of a tick, styling each series the first time."""
+        group = self._series[prefix]
+        for name, value in values.items():
+            series = group.get(name)
+            if series is None:
+                color = TRACKING_PALETTE[len(group) % len(TRACKING_PALETTE)]
+                series = group[name] = []
+                unit = _UNITS.get(name, "m")
+                self._sink.series(f"{prefix}/{entity_part(name)}", f"{name} [{unit}]", color)
+            series.append((t, float(value)))
 
     def flush(self) -> None:
         """Send the buffered ticks (and the timing changes they passed)."""
@@ -242,15 +257,16 @@ class TickLog:
                     rows[:, _T],
                     rr.Scalars.columns(scalars=rows[:, _MARGIN + a]),
                 )
-        for name, series in self._track.items():
-            if series:
-                arr = np.asarray(series)
-                self._sink.send(
-                    f"tracking/{entity_part(name)}",
-                    arr[:, 0],
-                    rr.Scalars.columns(scalars=arr[:, 1]),
-                )
-                series.clear()
+        for prefix, group in self._series.items():
+            for name, series in group.items():
+                if series:
+                    arr = np.asarray(series)
+                    self._sink.send(
+                        f"{prefix}/{entity_part(name)}",
+                        arr[:, 0],
+                        rr.Scalars.columns(scalars=arr[:, 1]),
+                    )
+                    series.clear()
         if self._trail.pending:
             self._flush_trail()
         self._timing.flush()
