@@ -197,8 +197,8 @@ def test_an_imu_tilt_within_its_accuracy_does_not_topple_the_first_steps():
 
 def test_encoder_latency_is_compensated_on_a_step_down():
     # a swing sole descending a step at 0.45 m/s is 0.9 mm lower than 2 ms old encoders
-    # say: uncompensated, it met the lower steps early and at speed, the impacts threw
-    # Talos off its stance sole, and on this generated world it fell at 13 s
+    # say: uncompensated, it met the lower steps earlier and faster, and on this
+    # generated world Talos fell at 13 s
     s = run(RunConfig(scene="world:stairs-down:0", plant="talos", adapt="f-fapa", pushes=()))
     assert s.summary["outcome"] == "completed", s.summary["reason"]
     assert s.summary["estimation"]["capture_point_m"]["p95"] < 0.01  # 0.025 as it fell

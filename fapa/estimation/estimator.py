@@ -25,8 +25,9 @@ linear filters by taking the orientation from the IMU:
 The encoders are read ``encoder_latency`` late (a datasheet figure the
 robot knows): they are extrapolated by that much with their velocity. A
 swing sole descending a step at 0.45 m/s is otherwise estimated 0.9 mm
-higher than it is, meets the lower step early and at speed, and throws the
-robot off its stance sole.
+higher than it is from the latency alone; a sole estimated too high meets
+the lower step early, while its reference still descends, and the impact
+can lift the robot off its stance sole.
 
 Nothing here reads the simulation: the input is :class:`SensorReadings`.
 """
