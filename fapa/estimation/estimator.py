@@ -317,7 +317,7 @@ class StateEstimator:
         mujoco.mju_quat2Mat(rot, quat)
         acc_world = rot.reshape(3, 3) @ r.accelerometer + _G
         if self._ticks > 0:
-            self._base.predict(np.outer(self._accel_effect, acc_world))
+            self._base.predict(self._accel_effect[:, None] * acc_world[None, :])
         for i in range(2):
             if contacts[i] and not was[i]:
                 if r.t - self._lift_off[i] >= MIN_SWING:
@@ -356,7 +356,7 @@ class StateEstimator:
         u = force / self.mass + _G
         v_before = com.x[1].copy()
         if self._ticks > 0:
-            com.predict(np.outer(self._com_effect, u))
+            com.predict(self._com_effect[:, None] * u[None, :])
         else:
             u = np.zeros(3)
         self._ticks += 1

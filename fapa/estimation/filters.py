@@ -36,8 +36,9 @@ class AxisKalman:
         """Correct with a measurement (3,) of state ``row`` on every axis, of the given variance."""
         s = self.P[row, row] + variance
         gain = self.P[:, row] / s
-        self.x += np.outer(gain, np.asarray(measurement) - self.x[row])
-        self.P -= np.outer(gain, self.P[row, :])
+        # outer products by broadcasting (np.outer's own arithmetic, without its overhead)
+        self.x += gain[:, None] * (np.asarray(measurement) - self.x[row])[None, :]
+        self.P -= gain[:, None] * self.P[row, :][None, :]
 
 
 def constant_acceleration(dt: float, accel_noise: float) -> tuple[np.ndarray, np.ndarray]:
