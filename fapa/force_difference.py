@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fapa.kinematics import WholeBodyReference
+from fapa.stabilizer import StabilizerGains
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,15 @@ class ForceDifferenceGains:
     gain: float = 0.0
     leak: float = 1.0
     limit: float = 0.01
+
+    @classmethod
+    def of(cls, stabilizer: StabilizerGains) -> ForceDifferenceGains:
+        """The gains a robot's ``[stabilizer]`` table gives (its ``force_difference_*``)."""
+        return cls(
+            stabilizer.force_difference_gain,
+            stabilizer.force_difference_leak,
+            stabilizer.force_difference_limit,
+        )
 
 
 class ForceDifference:

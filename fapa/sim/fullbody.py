@@ -244,11 +244,8 @@ class FullBodyPlant:
             (cfg.left_sole_body, cfg.right_sole_body),
             self.controller.gains.feedforward_smoothing,
         )
-        g = stabilizer_gains(robot.extra, robot.name)
         self.force_difference = ForceDifference(
-            ForceDifferenceGains(
-                g.force_difference_gain, g.force_difference_leak, g.force_difference_limit
-            )
+            ForceDifferenceGains.of(stabilizer_gains(robot.extra, robot.name))
         )
         """The stance soles' height difference (foot force difference control)."""
         self._pushes: list[_PushState] = []
