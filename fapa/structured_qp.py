@@ -123,21 +123,29 @@ class StructuredSolver:
         state = np.zeros((n, m), dtype=np.int8) if active is None else active.astype(np.int8)
         x = np.zeros((n, m))
         y: np.ndarray | None = None
+        gap = np.empty((n, m))
         for it in range(1, self.max_iter + 1):
-            ii, jj = np.nonzero(state)
-            if ii.size <= self.range_space_max:
+            flat = np.flatnonzero(state)  # the active bounds, row-major
+            if flat.size <= self.range_space_max:
                 if y is None:
                     y = self._hsolve(g)
                     ay = self.a @ y
-                step = self._range_space(state, ii, jj, g, b, lower, upper, y, ay)
+                step = self._range_space(state, flat, g, b, lower, upper, y, ay)
             else:
                 step = self._fixed_bounds_qp(state, g, b, lower, upper)
             if step is None:
                 return StructuredSolution(False, x, state, it)
             x, lam = step
             new = np.zeros((n, m), dtype=np.int8)
-            new[lam + self._c * (x - upper) > 0.0] = 1
-            new[lam + self._c * (x - lower) < 0.0] = -1
+            # λ + c (x − u) > 0 → upper, λ + c (x − l) < 0 → lower
+            np.subtract(x, upper, out=gap)
+            gap *= self._c
+            gap += lam
+            new[gap > 0.0] = 1
+            np.subtract(x, lower, out=gap)
+            gap *= self._c
+            gap += lam
+            new[gap < 0.0] = -1
             if (new == state).all():
                 ok = bool(
                     (x >= lower - self.tol).all()
@@ -152,8 +160,7 @@ class StructuredSolver:
     def _range_space(
         self,
         state: np.ndarray,
-        ii: np.ndarray,
-        jj: np.ndarray,
+        flat: np.ndarray,
         g: np.ndarray,
         b: np.ndarray,
         lower: np.ndarray,
@@ -163,21 +170,24 @@ class StructuredSolver:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """:meth:`_fixed_bounds_qp` through the precomputed H⁻¹, for few active bounds.
 
-        One (k + m)-square system for k active bounds and m axes.
+        One (k + m)-square system for k active bounds (``flat``: their indices
+        in the row-major (C, m) arrays) and m axes.
         """
         n, m = g.shape
-        hinv, ha = self._hinv, self._ha
-        k = ii.size
+        ha = self._ha
+        k = flat.size
+        ii, jj = np.divmod(flat, m)
         eye_m, aha_eye = self._eyes(m)
-        fixed = np.where(state[ii, jj] < 0, lower[ii, jj], upper[ii, jj])
+        fixed = np.where(state.take(flat) < 0, lower.take(flat), upper.take(flat))
         same = jj[:, None] == jj[None, :]
         onehot = eye_m[jj]  # (k, m)
+        rows = self._hinv.take(ii, axis=0)  # (k, C)
         kmat = np.empty((m + k, m + k))
         kmat[:m, :m] = aha_eye
-        kmat[m:, :m] = ha[ii, None] * onehot
+        kmat[m:, :m] = ha.take(ii)[:, None] * onehot
         kmat[:m, m:] = kmat[m:, :m].T
-        kmat[m:, m:] = hinv[ii[:, None], ii] * same
-        rhs = np.concatenate([b + ay, fixed + y[ii, jj]])
+        kmat[m:, m:] = rows.take(ii, axis=1) * same
+        rhs = np.concatenate([b + ay, fixed + y.take(flat)])
         # the Gram matrix of the active constraints in the H⁻¹ metric: Cholesky,
         # LU when independent constraints are not (semidefinite)
         _, mu, info = dposv(kmat, rhs)
@@ -188,10 +198,10 @@ class StructuredSolver:
                 return None
         x = ha[:, None] * mu[None, :m] - y
         if k:
-            x += hinv[ii].T @ (onehot * mu[m:, None])
+            x += rows.T @ (onehot * mu[m:, None])
         # H X + g − ν a = Σ μ e: the bound multipliers are λ = −μ.
         lam = np.zeros((n, m))
-        lam[ii, jj] = -mu[m:]
+        lam.put(flat, -mu[m:])
         return x, lam
 
     def _fixed_bounds_qp(
