@@ -187,6 +187,17 @@ def test_leveling_finds_the_imus_tilt_error_from_two_flat_soles(talos):
     assert np.linalg.norm(plant.estimator.tilt - bias) < 1e-3
 
 
+def test_the_imus_tilt_error_is_removed_at_the_first_reading(talos):
+    # seed 23 draws 6.9 mrad of tilt: leveled only at the 0.5 s time constant, the
+    # estimated frame was still 6 mrad off when the walk started, IS-MPC was infeasible
+    # from t = 0.02 s on and Talos fell on `stairs` at 2.3 s with no push
+    plant = FullBodyPlant(talos, LEFT, RIGHT, sensing="noisy", seed=23)
+    bias = plant.sensors._bias["orientation"][:2]  # the truth, read to score the estimate
+    assert np.linalg.norm(bias) > 6e-3
+    # what is left is the encoders' bias, seen through both legs
+    assert np.linalg.norm(plant.estimator.tilt - bias) < 1.5e-3
+
+
 def test_an_imu_tilt_within_its_accuracy_does_not_topple_the_first_steps():
     # seed 4 draws 3.5 mrad of roll error: without leveling and the force difference
     # control the stiff ankles pressed both soles onto an edge and Talos fell at 2.3 s

@@ -9,7 +9,9 @@ linear filters by taking the orientation from the IMU:
    leveling: the terrain's patches are horizontal, so two loaded soles are
    flat, and the tilt their orientation shows through the encoders is the
    IMU's error (a datasheet's ±0.25° attitude accuracy is 4 mrad; 3 mrad of
-   it had the stiff ankle servos press both soles onto an edge);
+   it had the stiff ankle servos press both soles onto an edge). At the first
+   reading, the robot standing at rest, that tilt is removed at once (an
+   initial alignment); afterwards it is followed with ``leveling_time``;
 3. base translation: a Kalman filter (position, velocity) driven by the
    accelerometer and corrected by leg odometry — every sole in contact is
    anchored where it touched down, so base = anchor − (sole − base) from the
@@ -159,6 +161,13 @@ def _quat_yaw(q: np.ndarray) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def _sole_tilt(body: BodyKinematics) -> np.ndarray:
+    """The mean roll and pitch (2,) [rad] of the soles in the estimated frame (world axes)."""
+    # a sole turned by a small roll φ and pitch θ has its normal at (θ, −φ, 1)
+    up = body.sole_rotations[:, :, 2]
+    return np.array([-(up[0, 1] + up[1, 1]), up[0, 0] + up[1, 0]]) / 2.0
+
+
 def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
@@ -240,10 +249,7 @@ class StateEstimator:
         p = self.params
         if not all(contacts) or float(min(normal)) < p.leveling_load * self.mass * GRAVITY:
             return
-        # a sole turned by a small roll φ and pitch θ has its normal at (θ, −φ, 1)
-        up = body.sole_rotations[:, :, 2]
-        tilt = np.array([-(up[0, 1] + up[1, 1]), up[0, 0] + up[1, 0]]) / 2.0
-        self._tilt = self._tilt + min(1.0, self.dt / p.leveling_time) * tilt
+        self._tilt = self._tilt + min(1.0, self.dt / p.leveling_time) * _sole_tilt(body)
 
     def _start(self, r: SensorReadings, soles: np.ndarray) -> None:
         loc = r.localization
@@ -303,7 +309,10 @@ class StateEstimator:
         normal = r.wrenches[:, 2]
         was = tuple(self.contact.state)
         if not self._started:
-            # the robot starts standing on both soles, at rest
+            # the robot starts at rest, both soles flat on horizontal patches: the tilt
+            # they show is the IMU's error, removed at once (an initial alignment)
+            first = self.kin.evaluate(self._orientation(r.orientation), r.q, r.gyro, r.dq)
+            self._tilt = self._tilt + _sole_tilt(first)
             self._start(
                 r, self.kin.evaluate(self._orientation(r.orientation), r.q, r.gyro, r.dq).soles
             )
