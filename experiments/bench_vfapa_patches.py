@@ -13,7 +13,8 @@ in direction (−2, −1, 0).
    enumeration survives (bisection), then runs with 0, 1/3, 2/3 and all of it;
    every FAPA call of those runs (robust and ε-margin searches together, as
    the run loop times them) for the enumeration (no budget), the branch and
-   bound (the default budget) and bonmin (no budget; worlds of at most
+   bound (the default budgets: 50 ms, and 10 ms for a search that holds a
+   verified plan) and bonmin (no budget; worlds of at most
    ``--bonmin-patches`` patches per footstep). Also the smallest real-time
    factor of the runs.
 2. Tolerated push. On the stones world of about 7 patches per footstep, the

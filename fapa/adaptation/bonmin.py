@@ -102,7 +102,14 @@ class VFapaBonmin(VFapa):
         status = f"bonmin: {stats.get('return_status', '')}"
         return np.asarray(sol["x"]).ravel(), status, bool(stats.get("success", False))
 
-    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+    def _adapt(
+        self,
+        problem: FapaProblem,
+        t0: float,
+        deadline: float,
+        soft_deadline: float | None = None,
+    ) -> AdaptResult:
+        # One MINLP solve: the soft deadline has nothing to end early.
         if time.perf_counter() >= deadline:
             failure = AdaptResult.failure(problem, f"bonmin: {BUDGET_SPENT}", 0, t0)
             return replace(failure, complete=False)

@@ -26,9 +26,14 @@ best first by an estimate: the parent's relaxed cost plus the cost of moving
 the relaxed footstep onto the child's patch; a node whose bound reaches the
 best verified cost is dropped. The previous solution's assignment (the
 patches of the current plan) is solved first, so that a plan that still
-works is found at once and bounds the rest; until a plan is found, each
-relaxation is also rounded to the reachable assignment nearest to it (a
-dive), solved at once. The searches at one footstep share what
+works is found at once and bounds the rest; before it, when a search at a
+larger margin ran at the same t_k (the robust search before the ε-margin
+one), the assignment that search came nearest to a plan with
+(:meth:`~fapa.adaptation.memory.SearchMemory.nearest`: the cheapest whose
+solution missed (21) alone by less than the difference of the margins,
+whose solution then satisfies this search's (21); else the least
+violating). Until a plan is found, each relaxation is also rounded to the
+reachable assignment nearest to it (a dive), solved at once. The searches at one footstep share what
 :mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution
 (with the larger elastic weight if that solve had needed it), and a choice of
 patches whose (12)/(14) cannot hold without (21) is skipped.
@@ -42,11 +47,16 @@ that local solve, as are the geometric test of the memory and the F-FAPA
 solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
 on; a warm start changes where those local solves begin (on the
 benchmark's ``two-patches`` the tolerated push differs from the
-enumeration's by one bisection step, 26.25 against 26.56 m/s²). Without a deadline
-the search is otherwise complete; with one it is anytime: when the deadline
-comes it returns the best verified plan found, or a failure saying the
-budget was spent — never an unchecked plan, and no NLP solve starts after
-the deadline.
+enumeration's by one bisection step, 26.25 against 26.56 m/s²). The
+memory's hint above changes the order in which the leaves are solved, and
+so which of them the incumbent prunes, not what a complete search returns
+(up to those local solves). Without a deadline the search is
+otherwise complete; with one it is anytime: when the deadline comes it
+returns the best verified plan found, or a failure saying the budget was
+spent — never an unchecked plan, and no NLP solve starts after the
+deadline. A soft deadline replaces the deadline once a verified plan is
+held: the search then returns that plan (the best so far, not proven best,
+``complete`` False), as at the deadline.
 """
 
 from __future__ import annotations
@@ -103,6 +113,7 @@ class _Search:
     reach: Reachable
     bounds: list[dict[int, float]]
     deadline: float
+    soft_deadline: float | None = None
     best: AdaptResult | None = None
     solved: set[tuple[int, ...]] = field(default_factory=set)
     queue: list[_Node] = field(default_factory=list)
@@ -139,8 +150,15 @@ class _Search:
         node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
         heapq.heappush(self.queue, node)
 
+    @property
+    def end(self) -> float:
+        """No NLP solve starts after this: the deadline, the soft one once a plan is held."""
+        if self.best is None or self.soft_deadline is None:
+            return self.deadline
+        return self.soft_deadline
+
     def late(self) -> bool:
-        if time.perf_counter() >= self.deadline:
+        if time.perf_counter() >= self.end:
             self.timed_out = True
         return self.timed_out
 
@@ -202,7 +220,13 @@ class VFapaBranch(VFapa):
     def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
         return (*super().nlp_solvers, ("relaxed", self.attempts[0]))
 
-    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+    def _adapt(
+        self,
+        problem: FapaProblem,
+        t0: float,
+        deadline: float,
+        soft_deadline: float | None = None,
+    ) -> AdaptResult:
         options = self.options(problem)
         memory = self.memory.at(problem.l)
         where = geometry_key(problem, tuple(tuple(o) for o in options))
@@ -213,10 +237,17 @@ class VFapaBranch(VFapa):
         if empty:
             msg = f"infeasible: footstep {empty[0]} reaches none of its patches"
             return AdaptResult.failure(problem, msg, 0, t0)
-        s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
-        warm = self.current_patches(problem)
-        if all(k in o for k, o in zip(warm, reach.options, strict=True)):
-            self._leaf(s, warm, None)
+        bounds = self.lower_bounds(problem, reach.options)
+        s = _Search(problem, reach, bounds, deadline, soft_deadline)
+        # First the assignment a search at a larger margin at t_k (the robust
+        # one before this) came nearest to a plan with (SearchMemory.nearest),
+        # then the current plan's.
+        near = memory.nearest(problem.t, self.params.margin)
+        for first in dict.fromkeys((near, self.current_patches(problem))):
+            if first is None or first in s.solved or s.late():
+                continue
+            if all(k in o for k, o in zip(first, reach.options, strict=True)):
+                self._leaf(s, first, None)
         s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
             node = heapq.heappop(s.queue)
@@ -268,8 +299,11 @@ class VFapaBranch(VFapa):
             sub = self.with_patches(p, combo)
         else:
             sub = p
-        res = self.solve(sub, s.deadline, s.incumbent, escalated=high)
+        res = self.solve(sub, s.end, s.incumbent, escalated=high)
         memory.keep(("leaf", combo), res.x, res.escalated)
+        if not res.found and math.isfinite(res.gap) and res.x is not None:
+            cost = self.cost(sub, nlp_solve.subplan_of(sub, res.x))
+            memory.near(p.t, self.params.margin, combo, res.gap, cost)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves

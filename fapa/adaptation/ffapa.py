@@ -14,8 +14,14 @@ class FFapa(Fapa):
 
     mode: ClassVar[Mode] = "f-fapa"
 
-    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
-        return self.solve(problem, deadline)
+    def _adapt(
+        self,
+        problem: FapaProblem,
+        t0: float,
+        deadline: float,
+        soft_deadline: float | None = None,
+    ) -> AdaptResult:
+        return self.solve(problem, deadline)  # one assignment: no search to end early
 
     def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
         return self.solve(problem, deadline)  # one assignment: the same as adapt

@@ -25,6 +25,9 @@ DEFAULT_BUDGET_MS = 50.0
 """Default wall-time budget of one FAPA run in the loop [ms]: half of the 10 Hz
 period, the other half left to the ten IS-MPC ticks of the period (and to a
 machine that is not always idle: the budget is wall time)."""
+DEFAULT_SOFT_BUDGET_MS = 10.0
+"""Default soft budget of one FAPA run [ms]: a search that holds a verified plan
+ends there (the rest of its proof is continued at the next tick)."""
 
 
 def check_budget(budget_ms: float) -> None:
@@ -88,12 +91,26 @@ class AdaptationLoop:
     choice again every 100 ms. Every run below the margin trigger, and the
     first at each footstep, search all the patches.
 
-    Each run has a wall-time ``budget``: the robust search gets until
-    ``robust_share`` of it, the ε-margin search the rest; no NLP
-    solve starts after the budget, so a run ends at most one NLP solve late,
-    with a verified plan or a counted failure. A run whose search the budget
-    cut is continued at the next tick (its searches start from what
-    :mod:`fapa.adaptation.memory` kept), and does not count towards settling.
+    Each run has a wall-time ``budget`` and, within it, a ``soft_budget``:
+    a search that holds a verified plan ends at the soft budget; without
+    one, the robust search ends at ``robust_share`` of the soft budget (it
+    is a preference: the ε-margin search is the fallback) and the ε-margin
+    search at the budget. It first solves the assignment whose
+    robust solve came nearest to (21) (:mod:`fapa.adaptation.memory`). No NLP
+    solve starts after the budget (nor after the soft budget once a plan is
+    held), so a run ends at most one NLP solve late, with a verified plan or
+    a counted failure. A run whose search a deadline cut is continued at the
+    next tick if it found no plan (its searches start from what
+    :mod:`fapa.adaptation.memory` kept); one that holds a verified plan
+    leaves the next run to the schedule and the margin trigger, as a
+    complete one does. Neither counts towards settling. Without a budget
+    (``math.inf``) there is no soft budget either: both searches run to their
+    end, as exact as :class:`~fapa.adaptation.branch.VFapaBranch` says.
+    What the soft budget costs: the robust search cut at its share may miss
+    a robust plan that exists (the ε-margin plan is used, feasible by (9)
+    and verified as every plan), and a search ended at the soft budget
+    returns its best verified plan so far, not a proven optimum, until a
+    continued run completes.
 
     Attributes:
         fapa: the strategy.
@@ -102,7 +119,9 @@ class AdaptationLoop:
         margin_trigger: feasibility margin [m] below which FAPA runs at once.
         robust_margin: margin [m] inside (9) asked for first.
         budget: wall-time budget of one run [s] (``math.inf``: none).
-        robust_share: the share of the budget the robust search may use.
+        soft_budget: a search holding a verified plan ends this long after the
+            run started [s] (at most ``budget``; none without a budget).
+        robust_share: the share of the soft budget the robust search may use.
     """
 
     fapa: Fapa
@@ -111,6 +130,7 @@ class AdaptationLoop:
     margin_trigger: float = 1e-3
     robust_margin: float = 0.0015
     budget: float = DEFAULT_BUDGET_MS * 1e-3
+    soft_budget: float = DEFAULT_SOFT_BUDGET_MS * 1e-3
     robust_share: float = 0.5
     solves: int = 0
     failures: int = 0
@@ -178,9 +198,9 @@ class AdaptationLoop:
             res, more_time, more = self._search(robust, at, t0)
             solve_time, nlp = solve_time + more_time, nlp + more
             # settled: a complete search at this footstep found a robust plan
-            settled = res.found and res.complete and not self._on_edge
+            settled = res.found and not self._on_edge
             self._settled = l if settled else None
-        self._unfinished = not res.complete
+        self._unfinished = not res.complete and not res.found
         self.solves += 1
         self.nlp_solves += nlp
         self.solve_ms.append(solve_time * 1e3)
@@ -199,13 +219,16 @@ class AdaptationLoop:
     def _search(self, robust: Fapa, at: AdaptInput, t0: float) -> tuple[AdaptResult, float, int]:
         """The searches of a run: the robust one, then if it found nothing the ε-margin one;
         the result, their time [s] and NLP solves."""
-        end = t0 + self.budget if math.isfinite(self.budget) else math.inf
-        deadline = t0 + self.robust_share * self.budget
-        res = robust.adapt(at, deadline=deadline)
+        end = soft = robust_end = math.inf
+        if math.isfinite(self.budget):
+            end = t0 + self.budget
+            soft = t0 + min(self.soft_budget, self.budget)
+            robust_end = t0 + self.robust_share * (soft - t0)
+        res = robust.adapt(at, deadline=robust_end, soft_deadline=soft)
         solve_time, nlp = res.solve_time, res.solves
         self._on_edge = not res.found
         if not res.found:
-            res = self.fapa.adapt(at, deadline=end)
+            res = self.fapa.adapt(at, deadline=end, soft_deadline=soft)
             solve_time += res.solve_time
             nlp += res.solves
         return res, solve_time, nlp

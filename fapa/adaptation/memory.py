@@ -12,6 +12,13 @@ l (18) and nearly the same state:
 - the reachability prefilter's options (:mod:`fapa.adaptation.reach`)
   depend only on the pose of footstep l, the footsteps (20) fixes and the
   candidate's patches;
+- the F-FAPA solves of a search that failed on (21) alone (with (12)/(14)
+  satisfied), with their least violation and the cost of their solution:
+  the ε-margin search after the robust one at the same t_k first solves
+  the cheapest of those whose violation is below the difference of the
+  margins (that solution satisfies the ε-margin problem: a plan at ε at
+  most that costly exists, up to the independent check), else the least
+  violating;
 - an assignment (or a relaxation of a partial one) whose kinematic region
   (12), yaw bounds and patches (14) cannot hold together, whatever the
   state, stays impossible: the geometric test (:func:`geometric_violation`)
@@ -77,6 +84,9 @@ class SearchMemory:
         self.impossible: dict[Hashable, float] = {}
         self.reach: dict[Hashable, Reachable] = {}
         """The reachability prefilter's result per pose of footstep l and options."""
+        self.gaps: dict[tuple[float, float], list[tuple[float, float, tuple[int, ...]]]] = {}
+        """Per (t_k, margin): (least violation of (21), cost, assignment) of the solves
+        that failed on (21) alone."""
 
     def at(self, l: int) -> SearchMemory:
         """Itself, emptied if the current footstep is no longer ``l``."""
@@ -85,6 +95,7 @@ class SearchMemory:
             self.starts.clear()
             self.impossible.clear()
             self.reach.clear()
+            self.gaps.clear()
         return self
 
     def start(self, key: Hashable) -> tuple[np.ndarray, bool] | None:
@@ -106,3 +117,24 @@ class SearchMemory:
         if len(self.impossible) >= LIMIT:
             self.impossible.clear()
         self.impossible[key] = violation
+
+    def near(
+        self, t: float, margin: float, combo: tuple[int, ...], gap: float, cost: float
+    ) -> None:
+        """Note that ``combo``'s solve at (t_k, margin) missed (21) alone, by ``gap`` [m],
+        at ``cost``."""
+        if len(self.gaps) >= LIMIT:
+            self.gaps.clear()
+        self.gaps.setdefault((t, margin), []).append((gap, cost, combo))
+
+    def nearest(self, t: float, margin: float) -> tuple[int, ...] | None:
+        """Of the failed solves noted at t_k with a larger margin M than ``margin`` [m]:
+        the cheapest whose violation is below M − ``margin``, else the least violating
+        (None: none noted)."""
+        noted = [(m, v) for (tk, m), vs in self.gaps.items() if tk == t and m > margin for v in vs]
+        if not noted:
+            return None
+        fits = [(cost, combo) for m, (gap, cost, combo) in noted if gap < m - margin]
+        if fits:
+            return min(fits)[1]
+        return min(v for _, v in noted)[2]

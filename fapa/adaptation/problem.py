@@ -175,6 +175,9 @@ class AdaptResult:
             (:data:`fapa.adaptation.solve.ESCALATE_FACTOR` times ρ).
         complete: the search ended before its deadline (a plan found after
             the deadline cut it is verified, but a better one may exist).
+        gap: when not found because the last NLP solve, with (12)/(14)
+            satisfied, violated (21): its least violation of (21) [m] (NaN
+            otherwise). How far the assignment is from a plan at this margin.
     """
 
     found: bool
@@ -190,6 +193,7 @@ class AdaptResult:
     x: np.ndarray | None = None
     escalated: bool = False
     complete: bool = True
+    gap: float = math.nan
 
     @classmethod
     def failure(cls, problem: FapaProblem, status: str, solves: int, t0: float) -> AdaptResult:

@@ -11,7 +11,11 @@ exact check of (9) rejects again with (21) tightened by the deficit.
 A deadline (``time.perf_counter()`` [s]) given to :meth:`Fapa.adapt` bounds
 the adaptation: no NLP solve starts after it, so the adaptation ends at most
 one NLP solve (and the check of its solution) late, with a verified plan or
-a recorded failure.
+a recorded failure. A search of several assignments also takes a soft
+deadline, which replaces the deadline once the search holds a verified plan
+(earlier: a plan in hand ends the search sooner; later: a search that must
+leave time to a fallback while it has no plan may go on once it has one).
+A search ended by either returns its best verified plan, not ``complete``.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import ClassVar
 
 import numpy as np
@@ -64,6 +69,7 @@ class _Try:
     x: np.ndarray | None = None  # the last NLP solve's decision vector
     escalated: bool = False  # ... made with the larger elastic weight
     cut: bool = False  # the deadline came before the next NLP solve
+    gap: float = math.nan  # the least violation of (21) when (12)/(14) held [m]
 
 
 class Fapa(abc.ABC):
@@ -113,17 +119,23 @@ class Fapa(abc.ABC):
 
     # ------------------------------------------------------------------ interface
 
-    def adapt(self, at: AdaptInput, deadline: float = math.inf) -> AdaptResult:
+    def adapt(
+        self, at: AdaptInput, deadline: float = math.inf, soft_deadline: float | None = None
+    ) -> AdaptResult:
         """Adapt the subplan at t_k; never raises on solver failure.
 
         Args:
             at: the measured state, the current and candidate plans, and t_k.
             deadline: no NLP solve starts after this ``time.perf_counter()`` [s].
+            soft_deadline: once a search of several assignments holds a
+                verified plan, this ``time.perf_counter()`` [s] replaces
+                ``deadline`` (default: ``deadline``). A strategy that solves one
+                assignment ignores it.
 
         Raises:
             PlanError: the plans do not match.
         """
-        return self._timed(self._adapt, at, deadline)
+        return self._timed(partial(self._adapt, soft_deadline=soft_deadline), at, deadline)
 
     def refine(self, at: AdaptInput, deadline: float = math.inf) -> AdaptResult:
         """Adapt the subplan at t_k on the current plan's patches or the candidate's;
@@ -170,9 +182,17 @@ class Fapa(abc.ABC):
         return tuple(self.geometry.patch_of(f) for f in problem.current_subplan[1:])
 
     @abc.abstractmethod
-    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+    def _adapt(
+        self,
+        problem: FapaProblem,
+        t0: float,
+        deadline: float,
+        soft_deadline: float | None = None,
+    ) -> AdaptResult:
         """The strategy: a result for ``problem`` (``t0``: start of the adaptation,
-        ``deadline``: no NLP solve after it, both ``time.perf_counter()`` [s])."""
+        ``deadline``: no NLP solve after it, ``soft_deadline``: the deadline instead
+        once a verified plan is held (None: ``deadline``), all
+        ``time.perf_counter()`` [s])."""
 
     def with_margin(self, margin: float) -> Fapa:
         """The same strategy asking for ``margin`` [m] inside (21); it shares the NLPs built."""
@@ -255,13 +275,13 @@ class Fapa(abc.ABC):
             return AdaptResult.failure(problem, f"infeasible: {impossible}", 0, t0)
         solves = 0
         statuses: list[str] = []
-        x, last = None, False
+        x, last, gap = None, False, math.nan
         for name in self.attempts:
             attempt = self._attempt(problem, name, deadline, cutoff, escalated)
             solves += attempt.solves
             statuses.append(attempt.status)
             if attempt.x is not None:
-                x, last = attempt.x, attempt.escalated
+                x, last, gap = attempt.x, attempt.escalated, attempt.gap
             if attempt.steps is not None:
                 res = self.verified(
                     problem, attempt.steps, attempt.margins, "; ".join(statuses), solves, t0
@@ -270,7 +290,7 @@ class Fapa(abc.ABC):
             if attempt.final:
                 break
         failure = AdaptResult.failure(problem, "; ".join(statuses), solves, t0)
-        return replace(failure, x=x, escalated=last, complete=not attempt.cut)
+        return replace(failure, x=x, escalated=last, complete=not attempt.cut, gap=gap)
 
     def _bound(self, tighten: np.ndarray) -> np.ndarray:
         """The bound of (21) per axis: W d/2 − ε − ``tighten`` [m]."""
@@ -308,7 +328,9 @@ class Fapa(abc.ABC):
         if violation > 0.0:
             which = "(21)" if np.argmax(run.slack) < 3 else "(12)/(14)"
             status += f"; infeasible: least violation {violation:.2e} m, largest on {which}"
-            return _Try(status, solves, final=True, x=run.x, escalated=high)
+            geometric = float(np.max(run.slack[3:], initial=0.0)) > nlp_solve.GEO_TOL
+            gap = math.nan if geometric else float(np.max(run.slack[:3]))
+            return _Try(status, solves, final=True, x=run.x, escalated=high, gap=gap)
         if math.isfinite(cutoff):
             cost = self.cost(problem, nlp_solve.subplan_of(problem, run.x))
             if cost >= cutoff - 1e-12:

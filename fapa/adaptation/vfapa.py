@@ -8,10 +8,10 @@ squared distance of its candidate to the patch (position and height).
 Assignments that are kinematically impossible (a height change outside the
 bounds, or patches farther apart than the kinematic region reaches) are
 skipped; the enumeration stops when the bound reaches the best verified cost.
-Without a deadline (or ``max_time``) it is exact up to the local NLP solves:
-no assignment that could beat the best plan is left unsolved. Its cost grows
-as (patches per footstep)^F; :class:`~fapa.adaptation.branch.VFapaBranch`
-is the default.
+Without a deadline (or ``max_time``, or a soft deadline) it is exact up to
+the local NLP solves: no assignment that could beat the best plan is left
+unsolved. Its cost grows as (patches per footstep)^F;
+:class:`~fapa.adaptation.branch.VFapaBranch` is the default.
 """
 
 from __future__ import annotations
@@ -87,7 +87,13 @@ class VFapaSearch(VFapa):
         combos.sort(key=lambda c: (c[0], c[1]))
         return [(lb, combo) for lb, _, combo in combos]
 
-    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+    def _adapt(
+        self,
+        problem: FapaProblem,
+        t0: float,
+        deadline: float,
+        soft_deadline: float | None = None,
+    ) -> AdaptResult:
         if self.params.max_time is not None:
             deadline = min(deadline, t0 + self.params.max_time)
         best: AdaptResult | None = None
@@ -97,14 +103,15 @@ class VFapaSearch(VFapa):
         for lb, combo in self._ordered(problem):
             if best is not None and lb >= best.cost - 1e-12:
                 break
-            if time.perf_counter() >= deadline:
+            end = deadline if best is None or soft_deadline is None else soft_deadline
+            if time.perf_counter() >= end:
                 timed_out = True
                 break
             if self.geometry.unreachable(problem, combo):
                 skipped += 1
                 continue
             sub = problem if combo == problem.patches else self.with_patches(problem, combo)
-            res = self.solve(sub, deadline)
+            res = self.solve(sub, end)
             solves += res.solves
             last_status = res.status
             if res.found and (best is None or res.cost < best.cost - 1e-12):

@@ -168,6 +168,82 @@ def test_a_budget_too_small_gives_a_checked_plan_or_a_recorded_failure_never_lat
     assert "failure" in outcomes  # the smallest budgets were too small to finish
 
 
+def test_a_search_that_holds_a_plan_ends_at_the_soft_deadline_one_without_goes_on(
+    template, params, stone_world, monkeypatch
+):
+    from fapa.adaptation.memory import SearchMemory
+
+    world, plan, traj = stone_world
+    checker = Checker(make_fapa(template, world, params, "v-fapa").geometry, params)
+    t, st = traj[451]
+    pushed = AdaptInput(LipState(st.com, st.com_velocity + 0.16 * PUSH, st.zmp), plan, plan, t)
+    t, st = traj[451]
+    hopeless = AdaptInput(LipState(st.com, st.com_velocity + 0.5 * PUSH, st.zmp), plan, plan, t)
+    held: list[bool] = []  # per leaf of the branch and bound: a plan was held when it started
+    leaf = VFapaBranch._leaf
+
+    def spy(self, s, combo, guess):
+        held.append(s.best is not None)
+        return leaf(self, s, combo, guess)
+
+    monkeypatch.setattr(VFapaBranch, "_leaf", spy)
+    for solver in ("default", "exhaustive"):
+        fapa = make_fapa(template, world, params, "v-fapa", solver)
+        full = fapa.adapt(pushed)
+        assert full.found and full.complete and full.solves >= 6, full.status
+        none = fapa.adapt(hopeless)
+        assert not none.found and none.complete, none.status
+        for at, ref in ((pushed, full), (hopeless, none)):
+            if solver == "default":
+                fapa.memory = SearchMemory()  # the same search as the reference's
+            held.clear()
+            res = fapa.adapt(at, soft_deadline=time.perf_counter() - 1.0)
+            if ref.found:
+                # Ended by its first verified plan: nothing solved once it was held.
+                assert res.found and not res.complete, res.status
+                assert res.solves < ref.solves and not any(held)
+                assert res.cost >= ref.cost - 1e-9
+                new = plan.override(res.l, res.subplan)
+                assert float(np.min(checker.mpc_margins(at.state, new, at.t))) >= 0.0
+                assert proxsuite_feasible(at.state, new, at.t, params)
+            else:
+                # No plan: the soft deadline does not stop it; it runs to its end.
+                assert not res.found and res.complete and res.solves == ref.solves
+
+
+def test_after_a_robust_search_the_eps_search_starts_where_that_came_nearest(
+    template, params, stone_world, monkeypatch
+):
+    world, plan, traj = stone_world
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    firsts: list[tuple[tuple[int, ...], bool]] = []  # the first leaf, and if it gave a plan
+    leaf = VFapaBranch._leaf
+
+    def spy(self, s, combo, guess):
+        first = self.params.margin == branch.params.margin and not s.solved
+        leaf(self, s, combo, guess)
+        if first:
+            firsts.append((combo, s.best is not None))
+
+    monkeypatch.setattr(VFapaBranch, "_leaf", spy)
+    at_once = 0
+    for kick, ang in ((0.12, math.pi + 0.4), (0.14, 1.25 * math.pi + 0.4)):
+        t, st = traj[520]
+        dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
+        at = AdaptInput(LipState(st.com, st.com_velocity + dv, st.zmp), plan, plan, t)
+        robust = branch.with_margin(1.5e-3)
+        assert not robust.adapt(at).found  # no robust plan: the ε-margin search follows
+        near = branch.memory.nearest(t, branch.params.margin)
+        assert near is not None and near != branch.current_patches(branch.build(at))
+        firsts.clear()
+        res = branch.adapt(at)
+        assert [c for c, _ in firsts] == [near]  # before the current plan's patches
+        _agree(enum.adapt(at), res)  # the order of the leaves, not the result
+        at_once += firsts[0][1]
+    assert at_once  # and a plan at the first solve
+
+
 def _completions(s, prefix):
     """Every reachable full assignment extending ``prefix`` (by the prefilter's links)."""
     if len(prefix) == len(s.options):

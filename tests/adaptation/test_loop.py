@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -115,5 +116,64 @@ def test_scheduled_runs_refine_once_a_search_at_the_footstep_found_a_robust_plan
     assert refined == [t] and res.found and res.patches == first.patches, res.status
     assert loop.nlp_solves - before <= 2 * (1 + 1 + 2)  # two assignments, their retries
     assert loop.due(463, 1e-4)  # below the trigger: a search at once, never a refinement
+    loop.step(AdaptInput(pushed, new, plan, t))
+    assert refined == [t]
+
+
+def test_with_a_budget_the_robust_search_has_a_share_of_the_soft_budget(
+    template, scenes, params, monkeypatch
+):
+    world, plan = scenes["empty"]
+    t, st = nominal("empty", plan, params)[450]
+    pushed = LipState(st.com, st.com_velocity + [-0.25, 0.0, 0.0], st.zmp)  # no robust plan
+    seen: list[tuple[float, float, float | None]] = []
+    adapt = VFapaBranch.adapt
+
+    def spy(self, at, deadline=math.inf, soft_deadline=None):
+        seen.append((self.params.margin, deadline, soft_deadline))
+        return adapt(self, at, deadline, soft_deadline)
+
+    monkeypatch.setattr(VFapaBranch, "adapt", spy)
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan)
+    assert loop.budget == DEFAULT_BUDGET_MS * 1e-3 > loop.soft_budget > 0.0
+    loop.step(AdaptInput(pushed, plan, plan, t))
+    (m_r, end_r, soft_r), (m_e, end_e, soft_e) = seen  # the robust search, then the ε one
+    assert m_r == loop.robust_margin and m_e == loop.fapa.params.margin
+    assert soft_r == soft_e  # a search holding a plan ends at the soft budget
+    assert soft_e - end_r == pytest.approx((1 - loop.robust_share) * loop.soft_budget, abs=1e-9)
+    assert end_e - soft_e == pytest.approx(loop.budget - loop.soft_budget, abs=1e-9)
+    seen.clear()
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, math.inf)
+    loop.step(AdaptInput(pushed, plan, plan, t))
+    assert [s[1:] for s in seen] == [(math.inf, math.inf)] * 2  # no budget: none of either
+
+
+def test_a_run_that_holds_a_plan_when_a_deadline_ends_it_is_not_continued_at_once(
+    template, scenes, params, monkeypatch
+):
+    world, plan = scenes["two-patches"]
+    t, st = nominal("two-patches", plan, params)[450]
+    pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
+    adapt = VFapaBranch.adapt
+
+    def cut(self, at, deadline=math.inf, soft_deadline=None):  # as if a deadline ended it
+        return replace(adapt(self, at, deadline, soft_deadline), complete=False)
+
+    monkeypatch.setattr(VFapaBranch, "adapt", cut)
+    loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan)
+    assert loop.due(451, -1e-3)
+    new, res = loop.step(AdaptInput(pushed, plan, plan, t))
+    assert res.found and not res.complete and res.margin >= loop.robust_margin - 1e-6
+    assert not loop.due(452, 0.01)  # its verified plan is in use: not continued at once
+    # A robust plan settles the footstep: the next scheduled run refines.
+    refined = []
+    refine = VFapaBranch.refine
+
+    def counted(self, at, **kwargs):
+        refined.append(at.t)
+        return refine(self, at, **kwargs)
+
+    monkeypatch.setattr(VFapaBranch, "refine", counted)
+    assert loop.due(460, 0.01)
     loop.step(AdaptInput(pushed, new, plan, t))
     assert refined == [t]

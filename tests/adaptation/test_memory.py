@@ -85,3 +85,23 @@ def test_the_memory_forgets_when_the_current_footstep_changes():
     assert memory.at(3).violation(("x",)) == 0.1
     assert memory.at(4).start(("leaf", (1, 2))) is None
     assert memory.violation(("x",)) is None
+
+
+def test_the_eps_search_is_pointed_where_a_search_at_a_larger_margin_came_nearest():
+    memory = SearchMemory().at(3)
+    robust = 1.5e-3
+    memory.near(1.0, robust, (1, 1), 1.0e-3, 0.5)
+    memory.near(1.0, robust, (2, 2), 1.0e-4, 0.9)
+    memory.near(1.0, robust, (3, 3), 2.0e-3, 0.1)  # cheapest, but missed by more than 1.49 mm
+    memory.near(2.0, robust, (4, 4), 1.0e-6, 0.0)  # another t_k
+    # Of the misses within the margins' difference, the cheapest:
+    assert memory.nearest(1.0, 1e-5) == (1, 1)
+    assert memory.nearest(1.0, 1.2e-3) == (2, 2)  # within 0.3 mm: (2, 2) alone
+    # None within it: the least violating.
+    assert memory.nearest(1.0, 1.45e-3) == (2, 2)
+    memory.near(1.0, robust, (5, 5), 5.0e-5, 0.7)
+    assert memory.nearest(1.0, 1.46e-3) == (5, 5)
+    # Only searches at a larger margin, at the same t_k, at this footstep count.
+    assert memory.nearest(1.0, robust) is None
+    assert memory.nearest(3.0, 1e-5) is None
+    assert memory.at(4).nearest(1.0, 1e-5) is None
