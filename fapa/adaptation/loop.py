@@ -27,7 +27,11 @@ period, the other half left to the ten IS-MPC ticks of the period (and to a
 machine that is not always idle: the budget is wall time)."""
 DEFAULT_SOFT_BUDGET_MS = 10.0
 """Default soft budget of one FAPA run [ms]: a search that holds a verified plan
-ends there (the rest of its proof is continued at the next tick)."""
+ends there, one that holds none goes on to the budget, except the robust
+search, which ends there either way. At the enumeration's largest push on the
+benchmark's ``stones-12`` the first run after the push otherwise spent the
+whole budget proving that no robust plan exists (88 NLP solves) before the
+ε-margin search."""
 
 
 def check_budget(budget_ms: float) -> None:
@@ -93,10 +97,14 @@ class AdaptationLoop:
 
     Each run has a wall-time ``budget`` and, within it, a ``soft_budget``:
     a search that holds a verified plan ends at the soft budget; without
-    one, the robust search ends at ``robust_share`` of the soft budget (it
-    is a preference: the ε-margin search is the fallback) and the ε-margin
-    search at the budget. It first solves the assignment whose
-    robust solve came nearest to (21) (:mod:`fapa.adaptation.memory`). No NLP
+    one, the robust search ends at ``robust_share`` of the soft budget (all
+    of it by default: the robust search is a preference, the ε-margin
+    search the fallback) and the ε-margin search at the budget. Half of
+    the soft budget (5 ms) cut robust searches of 4 NLP solves in the
+    default Talos run on a loaded machine, whose plans then stayed on the
+    edge; with all of it that run is unchanged. The ε-margin search first
+    solves the assignment whose robust solve came nearest to (21)
+    (:mod:`fapa.adaptation.memory`). No NLP
     solve starts after the budget (nor after the soft budget once a plan is
     held), so a run ends at most one NLP solve late, with a verified plan or
     a counted failure. A run whose search a deadline cut is continued at the
@@ -131,7 +139,7 @@ class AdaptationLoop:
     robust_margin: float = 0.0015
     budget: float = DEFAULT_BUDGET_MS * 1e-3
     soft_budget: float = DEFAULT_SOFT_BUDGET_MS * 1e-3
-    robust_share: float = 0.5
+    robust_share: float = 1.0
     solves: int = 0
     failures: int = 0
     adaptations: int = 0
