@@ -36,14 +36,19 @@ violating). Until a plan is found, each relaxation is also rounded to the
 reachable assignment nearest to it (a dive), solved at once. The searches at one footstep share what
 :mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution
 (with the larger elastic weight if that solve had needed it), and a choice of
-patches whose (12)/(14) cannot hold without (21) is skipped.
+patches whose (12)/(14) cannot hold without (21) is skipped. A leaf found so
+has the same test made on its siblings together (the relaxation of its last
+footstep over the options that can follow its first ones), once per prefix:
+when (12)/(14) cannot hold there either, the siblings are skipped (on the
+benchmark's stepping stones a prefix such as (46, 29, ·) that no third
+footstep completes otherwise cost a solve and a test per sibling).
 
 What is exact and what is not: the prefilter, the forward options, the
 separable bound, the reuse of a parent's relaxed solution, the cutoff and
 the pruning by the incumbent are exact. The relaxation is convex in the
 patch choice but the NLP is not (bilinear position × timing terms of (21)),
 so its local solve is a lower bound and an infeasibility proof only up to
-that local solve, as are the geometric test of the memory and the F-FAPA
+that local solve, as are the geometric tests of the memory and the F-FAPA
 solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
 on; a warm start changes where those local solves begin (on the
 benchmark's ``two-patches`` the tolerated push differs from the
@@ -284,6 +289,8 @@ class VFapaBranch(VFapa):
         p = s.problem
         memory, where = self.memory.at(p.l), (*s.where, combo)
         known = memory.violation(where)
+        if known is None and len(combo) > 1:  # its first footsteps' own impossibility
+            known = memory.violation((*s.where, self._prefix_key(s, combo[:-1])))
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
@@ -318,6 +325,33 @@ class VFapaBranch(VFapa):
                 s.solves += 1
                 if np.isfinite(v):
                     memory.mark(where, v)
+                if v > IMPOSSIBLE and len(combo) > 1 and not s.late():
+                    self._prefix_impossible(s, combo[:-1], rho, res.x)
+
+    @staticmethod
+    def _prefix_key(s: _Search, prefix: tuple[int, ...]) -> tuple[object, ...]:
+        """The memory key of the relaxation of ``prefix``'s completions (as :meth:`_relax`'s)."""
+        opts = s.forward(prefix)
+        return ("relaxed", prefix, *(tuple(o) for o in opts[len(prefix) :]))
+
+    def _prefix_impossible(
+        self, s: _Search, prefix: tuple[int, ...], rho: float, x: np.ndarray
+    ) -> None:
+        """After a leaf whose (12)/(14) cannot hold: the geometric test of the relaxation
+        of its siblings (its last footstep on the hull of its options), once per prefix.
+
+        If (12)/(14) cannot hold there either, no sibling's can (up to the local
+        solve): they are skipped, as the leaves the memory knows impossible.
+        """
+        key = (*s.where, self._prefix_key(s, prefix))
+        memory = self.memory.at(s.problem.l)
+        if memory.violation(key) is not None or len(s.children(prefix)) < 2:
+            return
+        rp = self.relaxation.problem(s.problem, s.forward(prefix), prefix, x)
+        v = geometric_violation(self.nlps, rp, self.attempts[0], rho, rp.x0, form="relaxed")
+        s.solves += 1
+        if np.isfinite(v):
+            memory.mark(key, v)
 
     def _expand(self, s: _Search, node: _Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""

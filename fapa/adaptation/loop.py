@@ -87,13 +87,16 @@ class AdaptationLoop:
     infeasible (the Talos walk on ``stairs`` with a 16 m/s² push and F-FAPA
     then fell).
 
-    A scheduled run at a footstep whose last search was complete and found a
-    robust plan, with a comfortable margin, only refines
+    A scheduled run at a footstep whose last search found a robust plan
+    (complete, or ended by a deadline with that plan), with a comfortable
+    margin, only refines
     (:meth:`Fapa.refine`: the current plan's patches and the candidate's, two
     F-FAPA solves) and searches only when neither gives a plan: between a
     push and the next footstep the search would otherwise prove the same
     choice again every 100 ms. Every run below the margin trigger, and the
-    first at each footstep, search all the patches.
+    first at each footstep, search all the patches. (After a search a
+    deadline ended, an assignment it did not reach that would have been
+    cheaper is then not taken before the next footstep or urgent run.)
 
     Each run has a wall-time ``budget`` and, within it, a ``soft_budget``:
     a search that holds a verified plan ends at the soft budget; without
@@ -104,21 +107,21 @@ class AdaptationLoop:
     default Talos run on a loaded machine, whose plans then stayed on the
     edge; with all of it that run is unchanged. The ε-margin search first
     solves the assignment whose robust solve came nearest to (21)
-    (:mod:`fapa.adaptation.memory`). No NLP
-    solve starts after the budget (nor after the soft budget once a plan is
-    held), so a run ends at most one NLP solve late, with a verified plan or
-    a counted failure. A run whose search a deadline cut is continued at the
+    (:mod:`fapa.adaptation.memory`). No NLP solve starts after the budget
+    (nor after the soft budget once a plan is held), so a run ends at most
+    one NLP solve late, with a verified plan or a counted failure. A run whose search a deadline cut is continued at the
     next tick if it found no plan (its searches start from what
     :mod:`fapa.adaptation.memory` kept); one that holds a verified plan
     leaves the next run to the schedule and the margin trigger, as a
-    complete one does. Neither counts towards settling. Without a budget
+    complete one does (continued at every tick, the ticks after a push each
+    ran a search the soft budget cut again). Without a budget
     (``math.inf``) there is no soft budget either: both searches run to their
     end, as exact as :class:`~fapa.adaptation.branch.VFapaBranch` says.
     What the soft budget costs: the robust search cut at its share may miss
     a robust plan that exists (the ε-margin plan is used, feasible by (9)
     and verified as every plan), and a search ended at the soft budget
     returns its best verified plan so far, not a proven optimum, until a
-    continued run completes.
+    later run's search completes.
 
     Attributes:
         fapa: the strategy.

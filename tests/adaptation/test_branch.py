@@ -12,6 +12,7 @@ from helpers import nominal_states
 from fapa.adaptation import AdaptInput, VFapaBranch, make_fapa
 from fapa.adaptation import solve as nlp_solve
 from fapa.adaptation.check import Checker
+from fapa.adaptation.memory import geometry_key
 from fapa.adaptation.strategy import BUDGET_SPENT
 from fapa.mpc import LipState
 
@@ -326,3 +327,50 @@ def test_refine_solves_the_current_and_the_candidates_patches_and_no_others(
         assert proxsuite_feasible(calm, new.override(res.l, res.subplan), later_t, params)
         late = fapa.refine(AdaptInput(calm, new, plan, later_t), deadline=time.perf_counter() - 1.0)
         assert not late.found and BUDGET_SPENT in late.status
+
+
+def test_a_leaf_whose_first_footsteps_cannot_hold_spares_its_siblings(
+    template, params, stone_world, monkeypatch
+):
+    from fapa.adaptation.memory import IMPOSSIBLE
+
+    world, plan, traj = stone_world
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    cost: dict[tuple[int, ...], int] = {}  # the NLP solves of each leaf
+    leaf = VFapaBranch._leaf
+
+    def spy(self, s, combo, guess):
+        n = s.solves
+        leaf(self, s, combo, guess)
+        cost[combo] = s.solves - n
+
+    monkeypatch.setattr(VFapaBranch, "_leaf", spy)
+    t, st = traj[451]
+    ang = 0.75 * math.pi + 0.4
+    at = AdaptInput(
+        LipState(
+            st.com, st.com_velocity + 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0]), st.zmp
+        ),
+        plan,
+        plan,
+        t,
+    )
+    res = branch.adapt(at)
+    _agree(enum.adapt(at), res)
+    memory = branch.memory
+    prefixes = {
+        key[-1][1]
+        for key, v in memory.impossible.items()
+        if v > IMPOSSIBLE and key[-1][0] == "relaxed" and len(key[-1][1]) == len(res.patches) - 1
+    }
+    assert prefixes  # some first footsteps found impossible on a leaf's test
+    problem = branch.build(at)
+    spared = 0
+    for combo, n in cost.items():
+        if combo[:-1] not in prefixes:
+            continue
+        assert not branch.solve(branch.with_patches(problem, combo)).found  # rightly skipped
+        own = memory.violation((*geometry_key(problem, ())[:-1], combo))
+        spared += n == 0 and own is None  # skipped for its first footsteps alone
+    assert spared
