@@ -109,14 +109,15 @@ class AdaptationLoop:
     solves the assignment whose robust solve came nearest to (21)
     (:mod:`fapa.adaptation.memory`). No NLP solve starts after the budget
     (nor after the soft budget once a plan is held), so a run ends at most
-    one NLP solve late, with a verified plan or a counted failure. A run whose search a deadline cut is continued at the
-    next tick if it found no plan (its searches start from what
-    :mod:`fapa.adaptation.memory` kept); one that holds a verified plan
-    leaves the next run to the schedule and the margin trigger, as a
-    complete one does (continued at every tick, the ticks after a push each
-    ran a search the soft budget cut again). Without a budget
-    (``math.inf``) there is no soft budget either: both searches run to their
-    end, as exact as :class:`~fapa.adaptation.branch.VFapaBranch` says.
+    one NLP solve late, with a verified plan or a counted failure. A run
+    whose search a deadline cut is continued at the next tick if it found
+    no plan (its searches start from what :mod:`fapa.adaptation.memory`
+    kept); one that holds a verified plan leaves the next run to the
+    schedule and the margin trigger, as a complete one does (continued at
+    every tick, the ticks after a push each ran a search the soft budget cut
+    again). Without a budget (``math.inf``) there is no soft budget either:
+    both searches run to their end, as exact as
+    :class:`~fapa.adaptation.branch.VFapaBranch` says.
     What the soft budget costs: the robust search cut at its share may miss
     a robust plan that exists (the ε-margin plan is used, feasible by (9)
     and verified as every plan), and a search ended at the soft budget
