@@ -15,7 +15,8 @@ a recorded failure. A search of several assignments also takes a soft
 deadline, which replaces the deadline once the search holds a verified plan
 (earlier: a plan in hand ends the search sooner; later: a search that must
 leave time to a fallback while it has no plan may go on once it has one).
-A search ended by either returns its best verified plan, not ``complete``.
+A search ended by either returns its best verified plan, not ``complete``;
+the later of the two bounds the start of every NLP solve.
 """
 
 from __future__ import annotations
@@ -126,7 +127,9 @@ class Fapa(abc.ABC):
 
         Args:
             at: the measured state, the current and candidate plans, and t_k.
-            deadline: no NLP solve starts after this ``time.perf_counter()`` [s].
+            deadline: no NLP solve starts after this ``time.perf_counter()`` [s]
+                while no verified plan is held (nor after it at all without
+                ``soft_deadline``).
             soft_deadline: once a search of several assignments holds a
                 verified plan, this ``time.perf_counter()`` [s] replaces
                 ``deadline`` (default: ``deadline``). A strategy that solves one
