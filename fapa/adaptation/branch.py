@@ -26,27 +26,42 @@ best first by an estimate: the parent's relaxed cost plus the cost of moving
 the relaxed footstep onto the child's patch; a node whose bound reaches the
 best verified cost is dropped. The previous solution's assignment (the
 patches of the current plan) is solved first, so that a plan that still
-works is found at once and bounds the rest; until a plan is found, each
-relaxation is also rounded to the reachable assignment nearest to it (a
-dive), solved at once. The searches at one footstep share what
+works is found at once and bounds the rest; before it, when a search at a
+larger margin ran at the same t_k (the robust search before the ε-margin
+one), the assignment that search came nearest to a plan with
+(:meth:`~fapa.adaptation.memory.SearchMemory.nearest`: the cheapest whose
+solution missed (21) alone by less than the difference of the margins,
+whose solution then satisfies this search's (21); else the least
+violating). Until a plan is found, each relaxation is also rounded to the
+reachable assignment nearest to it (a dive), solved at once. The searches at one footstep share what
 :mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution
 (with the larger elastic weight if that solve had needed it), and a choice of
-patches whose (12)/(14) cannot hold without (21) is skipped.
+patches whose (12)/(14) cannot hold without (21) is skipped. A leaf found so
+has the same test made on its siblings together (the relaxation of its last
+footstep over the options that can follow its first ones), once per prefix:
+when (12)/(14) cannot hold there either, the siblings are skipped (on the
+benchmark's stepping stones a prefix such as (46, 29, ·) that no third
+footstep completes otherwise cost a solve and a test per sibling).
 
 What is exact and what is not: the prefilter, the forward options, the
 separable bound, the reuse of a parent's relaxed solution, the cutoff and
 the pruning by the incumbent are exact. The relaxation is convex in the
 patch choice but the NLP is not (bilinear position × timing terms of (21)),
 so its local solve is a lower bound and an infeasibility proof only up to
-that local solve, as are the geometric test of the memory and the F-FAPA
+that local solve, as are the geometric tests of the memory and the F-FAPA
 solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
 on; a warm start changes where those local solves begin (on the
 benchmark's ``two-patches`` the tolerated push differs from the
-enumeration's by one bisection step, 26.25 against 26.56 m/s²). Without a deadline
-the search is otherwise complete; with one it is anytime: when the deadline
-comes it returns the best verified plan found, or a failure saying the
-budget was spent — never an unchecked plan, and no NLP solve starts after
-the deadline.
+enumeration's by one bisection step, 26.25 against 26.56 m/s²). The
+memory's hint above changes the order in which the leaves are solved, and
+so which of them the incumbent prunes, not what a complete search returns
+(up to those local solves). Without a deadline the search is
+otherwise complete; with one it is anytime: when the deadline comes it
+returns the best verified plan found, or a failure saying the budget was
+spent — never an unchecked plan, and no NLP solve starts after the
+deadline. A soft deadline replaces the deadline once a verified plan is
+held: the search then returns that plan (the best so far, not proven best,
+``complete`` False), as at the deadline.
 """
 
 from __future__ import annotations
@@ -103,6 +118,7 @@ class _Search:
     reach: Reachable
     bounds: list[dict[int, float]]
     deadline: float
+    soft_deadline: float | None = None
     best: AdaptResult | None = None
     solved: set[tuple[int, ...]] = field(default_factory=set)
     queue: list[_Node] = field(default_factory=list)
@@ -139,8 +155,15 @@ class _Search:
         node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
         heapq.heappush(self.queue, node)
 
+    @property
+    def end(self) -> float:
+        """No NLP solve starts after this: the deadline, the soft one once a plan is held."""
+        if self.best is None or self.soft_deadline is None:
+            return self.deadline
+        return self.soft_deadline
+
     def late(self) -> bool:
-        if time.perf_counter() >= self.deadline:
+        if time.perf_counter() >= self.end:
             self.timed_out = True
         return self.timed_out
 
@@ -202,7 +225,13 @@ class VFapaBranch(VFapa):
     def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
         return (*super().nlp_solvers, ("relaxed", self.attempts[0]))
 
-    def _adapt(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
+    def _adapt(
+        self,
+        problem: FapaProblem,
+        t0: float,
+        deadline: float,
+        soft_deadline: float | None = None,
+    ) -> AdaptResult:
         options = self.options(problem)
         memory = self.memory.at(problem.l)
         where = geometry_key(problem, tuple(tuple(o) for o in options))
@@ -213,10 +242,17 @@ class VFapaBranch(VFapa):
         if empty:
             msg = f"infeasible: footstep {empty[0]} reaches none of its patches"
             return AdaptResult.failure(problem, msg, 0, t0)
-        s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
-        warm = self.current_patches(problem)
-        if all(k in o for k, o in zip(warm, reach.options, strict=True)):
-            self._leaf(s, warm, None)
+        bounds = self.lower_bounds(problem, reach.options)
+        s = _Search(problem, reach, bounds, deadline, soft_deadline)
+        # First the assignment a search at a larger margin at t_k (the robust
+        # one before this) came nearest to a plan with (SearchMemory.nearest),
+        # then the current plan's.
+        near = memory.nearest(problem.t, self.params.margin)
+        for first in dict.fromkeys((near, self.current_patches(problem))):
+            if first is None or first in s.solved or s.late():
+                continue
+            if all(k in o for k, o in zip(first, reach.options, strict=True)):
+                self._leaf(s, first, None)
         s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
             node = heapq.heappop(s.queue)
@@ -253,6 +289,8 @@ class VFapaBranch(VFapa):
         p = s.problem
         memory, where = self.memory.at(p.l), (*s.where, combo)
         known = memory.violation(where)
+        if known is None and len(combo) > 1:  # its first footsteps' own impossibility
+            known = memory.violation((*s.where, self._prefix_key(s, combo[:-1])))
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
@@ -268,8 +306,11 @@ class VFapaBranch(VFapa):
             sub = self.with_patches(p, combo)
         else:
             sub = p
-        res = self.solve(sub, s.deadline, s.incumbent, escalated=high)
+        res = self.solve(sub, s.end, s.incumbent, escalated=high)
         memory.keep(("leaf", combo), res.x, res.escalated)
+        if not res.found and math.isfinite(res.gap) and res.x is not None:
+            cost = self.cost(sub, nlp_solve.subplan_of(sub, res.x))
+            memory.near(p.t, self.params.margin, combo, res.gap, cost)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves
@@ -284,6 +325,33 @@ class VFapaBranch(VFapa):
                 s.solves += 1
                 if np.isfinite(v):
                     memory.mark(where, v)
+                if v > IMPOSSIBLE and len(combo) > 1 and not s.late():
+                    self._prefix_impossible(s, combo[:-1], rho, res.x)
+
+    @staticmethod
+    def _prefix_key(s: _Search, prefix: tuple[int, ...]) -> tuple[object, ...]:
+        """The memory key of the relaxation of ``prefix``'s completions (as :meth:`_relax`'s)."""
+        opts = s.forward(prefix)
+        return ("relaxed", prefix, *(tuple(o) for o in opts[len(prefix) :]))
+
+    def _prefix_impossible(
+        self, s: _Search, prefix: tuple[int, ...], rho: float, x: np.ndarray
+    ) -> None:
+        """After a leaf whose (12)/(14) cannot hold: the geometric test of the relaxation
+        of its siblings (its last footstep on the hull of its options), once per prefix.
+
+        If (12)/(14) cannot hold there either, no sibling's can (up to the local
+        solve): they are skipped, as the leaves the memory knows impossible.
+        """
+        key = (*s.where, self._prefix_key(s, prefix))
+        memory = self.memory.at(s.problem.l)
+        if memory.violation(key) is not None or len(s.children(prefix)) < 2:
+            return
+        rp = self.relaxation.problem(s.problem, s.forward(prefix), prefix, x)
+        v = geometric_violation(self.nlps, rp, self.attempts[0], rho, rp.x0, form="relaxed")
+        s.solves += 1
+        if np.isfinite(v):
+            memory.mark(key, v)
 
     def _expand(self, s: _Search, node: _Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""
