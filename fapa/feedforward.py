@@ -15,6 +15,13 @@ quotient then asks in one tick for a reaction the servos, which follow q̇*
 within a few tens of ms, never produce. With a ``smoothing`` time constant
 τ_a > 0 the acceleration is low-passed first, a ← a + dt / (τ_a + dt) (a* − a);
 0 (the default) uses the difference quotient as it is.
+
+The torques are clipped to each actuator's force range: beyond it a
+feed-forward cannot be produced and only holds its servo saturated for the
+whole tick. A fast swing leg (Talos' last step onto the stairs' top, its
+sole moving 0.5 m in 0.3 s) asks the stance ankle for 500–1000 N m against
+its 160 N m; unclipped, the stance ankle and knee then switch between their
+limits from tick to tick and the sole's normal force with them.
 """
 
 from __future__ import annotations
@@ -66,6 +73,9 @@ class InverseDynamics:
         self._sole_frames = tuple(pm.getFrameId(name) for name in sole_bodies)
         names = [model.joint(int(j)).name for j in model.actuator_trnid[:, 0]]
         self._act_v = np.array([pm.joints[pm.getJointId(n)].idx_v for n in names])
+        limited = model.actuator_forcelimited.astype(bool)
+        self._lower = np.where(limited, model.actuator_forcerange[:, 0], -np.inf)
+        self._upper = np.where(limited, model.actuator_forcerange[:, 1], np.inf)
         self._v_prev: np.ndarray | None = None
         self.last = np.zeros(model.nu)
         """Feed-forward joint torques of the last tick [N m] (actuator order)."""
@@ -92,7 +102,7 @@ class InverseDynamics:
     def torques(
         self, ref: WholeBodyReference, qpos: np.ndarray, qdot: np.ndarray, dt: float
     ) -> np.ndarray:
-        """Joint torques [N m] (actuator order) of the tick.
+        """Joint torques [N m] (actuator order) of the tick, within the actuators' force range.
 
         Args:
             ref: the reference of the tick (support, sole and ZMP references).
@@ -122,5 +132,5 @@ class InverseDynamics:
             lam = np.linalg.solve(gram, tau[:6])
         for w, j in jacs:
             tau[6:] -= j[:, 6:].T @ (w * j[:, :6] @ lam)
-        self.last = tau[self._act_v]
+        self.last = np.minimum(np.maximum(tau[self._act_v], self._lower), self._upper)
         return self.last

@@ -472,7 +472,7 @@ def test_the_feedforward_acceleration_is_low_passed_when_asked(fresh):
     ref, q = _stand_ref(fresh), fresh.estimate.qpos
     bodies = (fresh.controller.config.left_sole_body, fresh.controller.config.right_sole_body)
     v = np.zeros(fresh.model.nv)
-    v[fresh._act_v[:12]] = 0.5  # a step in the legs' desired velocity
+    v[fresh._act_v[:12]] = 0.05  # a step in the legs' desired velocity
 
     def second_tick(smoothing: float, first: np.ndarray) -> np.ndarray:
         ff = InverseDynamics(fresh.model, fresh.pinocchio, bodies, smoothing)
@@ -482,11 +482,33 @@ def test_the_feedforward_acceleration_is_low_passed_when_asked(fresh):
     steady = second_tick(0.0, v)  # no acceleration
     raw = second_tick(0.0, np.zeros_like(v)) - steady
     smooth = second_tick(0.025, np.zeros_like(v)) - steady
-    assert np.abs(raw).max() > 10.0  # the step asks for a large one-tick torque
-    # τ is affine in the acceleration: the low-passed step is dt / (τ_a + dt) of it
+    assert np.abs(raw).max() > 1.0  # the step asks for a one-tick torque
+    # within the force range τ is affine in the acceleration: the low-passed step
+    # is dt / (τ_a + dt) of it
     np.testing.assert_allclose(smooth, DT / (0.025 + DT) * raw, atol=1e-6)
     with pytest.raises(InputError, match="smoothing"):
         InverseDynamics(fresh.model, fresh.pinocchio, bodies, -0.01)
+
+
+def test_the_feedforward_stays_within_the_actuators_force_range(fresh):
+    from fapa.feedforward import InverseDynamics
+
+    ref, q = _stand_ref(fresh), fresh.estimate.qpos
+    bodies = (fresh.controller.config.left_sole_body, fresh.controller.config.right_sole_body)
+    ff = InverseDynamics(fresh.model, fresh.pinocchio, bodies)
+    v = np.zeros(fresh.model.nv)
+    ff.torques(ref, q, v, DT)
+    v[fresh._act_v[:12]] = 2.0  # the legs' desired velocity jumps by 2 rad/s in a tick
+    tau = ff.torques(ref, q, v, DT)
+    m = fresh.model
+    limited = m.actuator_forcelimited.astype(bool)
+    lo, hi = m.actuator_forcerange[:, 0], m.actuator_forcerange[:, 1]
+    assert limited[:12].all()
+    assert np.all(tau[limited] >= lo[limited]) and np.all(tau[limited] <= hi[limited])
+    # the jump asks for more than the legs' actuators give: those are held at their limit
+    at_limit = np.isclose(tau, lo) | np.isclose(tau, hi)
+    assert at_limit[:12].sum() >= 2
+    np.testing.assert_array_equal(ff.last, tau)
 
 
 def test_the_load_split_follows_the_zmp_between_the_soles(fresh):
