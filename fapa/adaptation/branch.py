@@ -14,17 +14,31 @@ Its bound is the largest of
 - the deviation cost of the convex relaxation of the remaining choices over
   those options (:mod:`fapa.adaptation.relax`), plus 2 w_b per footstep
   whose candidate's patch is not among them, solved by the first NLP solver
-  for a node with at least :data:`RELAX_LEAVES` reachable leaves. A child
+  for a node with at least :data:`RELAX_LEAVES` reachable leaves, once, with
+  a hundred times the elastic weight (the deviation cost of an elastic
+  solution bounds the relaxation's at any weight; at ρ first, a relaxation
+  the larger weight then pruned took two solves, and one whose violation
+  stayed below 2 mm at ρ gave a weaker bound). A child
   whose parent's relaxed solution satisfies its own relaxation has that
-  solution as its own (no solve). A relaxation whose least violation stays
-  ≥ 2 mm with a hundred times the elastic weight prunes its node.
+  solution as its own (no solve). A relaxation whose least violation is
+  ≥ 2 mm with that weight prunes its node.
 
 A leaf is the F-FAPA solve of its assignment (with the independent check); a
 solution that costs at least the incumbent is not checked
 (:meth:`~fapa.adaptation.strategy.Fapa.solve`'s cutoff). Nodes are expanded
 best first by an estimate: the parent's relaxed cost plus the cost of moving
 the relaxed footstep onto the child's patch; a node whose bound reaches the
-best verified cost is dropped. The previous solution's assignment (the
+best verified cost is dropped. While no plan is held, a node whose relaxed
+solution still violates (21) or (12)/(14) (an elastic solution, by less
+than the pruning threshold), or whose relaxation's solve failed, is
+deferred: queued again, its relaxation kept, behind every node not
+deferred, and expanded when only deferred nodes are left; once a plan is
+held the queue is best first again. (At the
+enumeration's largest push on the benchmark's ``stones-12`` the ε-margin
+search otherwise went down (22, 24, ·) and (22, 22, ·), whose relaxations
+were elastic and whose leaves all failed (21), before (22, 10, ·), where the
+plan was: 17 NLP solves to its first plan, 7 with the deferral.) The
+previous solution's assignment (the
 patches of the current plan) is solved first, so that a plan that still
 works is found at once and bounds the rest; before it, when a search at a
 larger margin ran at the same t_k (the robust search before the ε-margin
@@ -35,7 +49,14 @@ whose solution then satisfies this search's (21); else the least
 violating). Until a plan is found, each relaxation is also rounded to the
 reachable assignment nearest to it (a dive), solved at once. The searches at one footstep share what
 :mod:`fapa.adaptation.memory` keeps: each NLP starts from its last solution
-(with the larger elastic weight if that solve had needed it), and a choice of
+(with the larger elastic weight if that solve had needed it), a leaf
+that gave no plan for the same problem (the refinement's before the search
+of the same run) is not solved again, a relaxation that a search at a
+larger margin M pruned on (21) by v is pruned at a margin m without a solve
+when v − (M − m) is still at least the pruning threshold (each point's
+violation of (21) moves by exactly M − m), a leaf off (12)/(14) whose
+geometric test a deadline cut has the test made before it is solved again,
+and a choice of
 patches whose (12)/(14) cannot hold without (21) is skipped. A leaf found so
 has the same test made on its siblings together (the relaxation of its last
 footstep over the options that can follow its first ones), once per prefix:
@@ -53,9 +74,9 @@ solves the enumeration (:class:`~fapa.adaptation.vfapa.VFapaSearch`) relies
 on; a warm start changes where those local solves begin (on the
 benchmark's ``two-patches`` the tolerated push differs from the
 enumeration's by one bisection step, 26.25 against 26.56 m/s²). The
-memory's hint above changes the order in which the leaves are solved, and
-so which of them the incumbent prunes, not what a complete search returns
-(up to those local solves). Without a deadline the search is
+memory's hint above and the deferral change the order in which the nodes
+are expanded, and so which of them the incumbent prunes, not what a
+complete search returns (up to those local solves). Without a deadline the search is
 otherwise complete; with one it is anytime: when the deadline comes it
 returns the best verified plan found, or a failure saying the budget was
 spent — never an unchecked plan, and no NLP solve starts after the
@@ -71,17 +92,24 @@ import itertools
 import logging
 import math
 import time
+from collections.abc import Hashable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from fapa.adaptation import solve as nlp_solve
-from fapa.adaptation.memory import IMPOSSIBLE, SearchMemory, geometric_violation, geometry_key
+from fapa.adaptation.memory import (
+    IMPOSSIBLE,
+    SearchMemory,
+    geometric_violation,
+    geometry_key,
+    problem_key,
+)
 from fapa.adaptation.names import Formulation, NlpSolver
 from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z, footstep_values
 from fapa.adaptation.reach import Reach, Reachable
 from fapa.adaptation.relax import Relaxation
-from fapa.adaptation.strategy import BUDGET_SPENT
+from fapa.adaptation.strategy import BUDGET_SPENT, NOT_BETTER
 from fapa.adaptation.vfapa import VFapa
 
 log = logging.getLogger(__name__)
@@ -98,8 +126,9 @@ leaves) as few as the enumeration."""
 
 @dataclass(order=True)
 class _Node:
-    """A partial assignment in the queue, ordered by its estimate."""
+    """A partial assignment in the queue, ordered by its tier, then its estimate."""
 
+    tier: int  # 1: deferred (no plan held, its relaxation doubtful: see _relax)
     key: float
     depth: int  # minus the number of footsteps assigned: deeper first on ties
     seq: int
@@ -108,6 +137,10 @@ class _Node:
     guess: np.ndarray | None = field(compare=False, default=None)
     relaxed: float | None = field(compare=False, default=None)
     """The deviation cost of ``guess`` when it solves this node's relaxation too."""
+    done: tuple[float, np.ndarray | None, float | None] | None = field(compare=False, default=None)
+    """A deferred node's relaxation: its bound, solution and deviation cost."""
+    doubtful: bool = field(compare=False, default=False)
+    """``guess``, with ``relaxed``, violates (21) or (12)/(14) beyond tolerance."""
 
 
 @dataclass
@@ -128,6 +161,9 @@ class _Search:
     impossible: int = 0
     leaves: int = 0
     pruned: int = 0
+    deferred: int = 0
+    repeated: int = 0
+    waiting: bool = False  # deferred nodes are in the queue behind the others
     timed_out: bool = False
     last: str = "no assignment"
     _seq: itertools.count = field(default_factory=itertools.count)
@@ -137,6 +173,7 @@ class _Search:
         self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
         self.counts = self.reach.completions
         self.where = geometry_key(self.problem, ())[:-1]  # + (choice,): a memory key
+        self.state: tuple[Hashable, ...] = ()  # problem_key
         self.root: list[list[int]] | None = None
         self.root = self.forward(())
 
@@ -151,9 +188,24 @@ class _Search:
         assigned: tuple[int, ...],
         guess: np.ndarray | None = None,
         relaxed: float | None = None,
+        doubtful: bool = False,
     ) -> None:
-        node = _Node(key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
+        node = _Node(0, key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
+        node.doubtful = doubtful
         heapq.heappush(self.queue, node)
+
+    def defer(self, node: _Node, done: tuple[float, np.ndarray | None, float | None]) -> None:
+        """Queue a node again behind every node not deferred, with its relaxation solved."""
+        self.deferred += 1
+        self.waiting = True
+        heapq.heappush(self.queue, replace(node, tier=1, done=done))
+
+    def undefer(self) -> None:
+        """Best first again (once a plan is held): the deferred nodes by their estimates."""
+        for n in self.queue:
+            n.tier = 0
+        heapq.heapify(self.queue)
+        self.waiting = False
 
     @property
     def end(self) -> float:
@@ -244,6 +296,7 @@ class VFapaBranch(VFapa):
             return AdaptResult.failure(problem, msg, 0, t0)
         bounds = self.lower_bounds(problem, reach.options)
         s = _Search(problem, reach, bounds, deadline, soft_deadline)
+        s.state = problem_key(problem)
         # First the assignment a search at a larger margin at t_k (the robust
         # one before this) came nearest to a plan with (SearchMemory.nearest),
         # then the current plan's.
@@ -255,6 +308,8 @@ class VFapaBranch(VFapa):
                 self._leaf(s, first, None)
         s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
+            if s.best is not None and s.waiting:
+                s.undefer()
             node = heapq.heappop(s.queue)
             if node.bound >= s.incumbent - 1e-12:
                 s.pruned += 1
@@ -273,6 +328,7 @@ class VFapaBranch(VFapa):
         links = [np.ones((len(a), len(b)), dtype=bool) for a, b in itertools.pairwise(options)]
         reach = Reachable(options, links)
         s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
+        s.state = problem_key(problem)
         for combo in dict.fromkeys((current, home)):
             if not s.late():
                 self._leaf(s, combo, None)
@@ -295,6 +351,12 @@ class VFapaBranch(VFapa):
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
             return
+        done = (s.state, self.params.margin, combo)
+        failed = memory.failure(done)
+        if failed is not None:  # solved with no plan for this problem (by a refinement)
+            s.repeated += 1
+            s.last = failed
+            return
         start, high = memory.start(("leaf", combo)), False
         if start is not None:
             guess, high = start
@@ -306,27 +368,47 @@ class VFapaBranch(VFapa):
             sub = self.with_patches(p, combo)
         else:
             sub = p
+        rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
+        suspect = memory.suspect(where) if known is None and not s.late() else None
+        if suspect is not None:  # a deadline left its geometric test to this search
+            if self._geometric(s, sub, combo, rho, suspect) > IMPOSSIBLE:
+                s.impossible += 1
+                s.last = "infeasible: (12)/(14) cannot hold"
+                return
+            known = memory.violation(where)
         res = self.solve(sub, s.end, s.incumbent, escalated=high)
         memory.keep(("leaf", combo), res.x, res.escalated)
         if not res.found and math.isfinite(res.gap) and res.x is not None:
             cost = self.cost(sub, nlp_solve.subplan_of(sub, res.x))
             memory.near(p.t, self.params.margin, combo, res.gap, cost)
+        if not res.found and res.complete and NOT_BETTER not in res.status:
+            memory.fail(done, res.status)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
         s.leaves += 1
         s.solves += res.solves
         s.last = res.status
         if res.found and res.cost < s.incumbent - 1e-12:
             s.best = res
-        elif not res.found and res.x is not None and known is None and not s.late():
+        elif not res.found and res.x is not None and known is None:
             if self.checker.violated(sub, nlp_solve.subplan_of(sub, res.x)):
                 # Its least violation is off (12)–(14): can they hold without (21)?
-                rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
-                v = geometric_violation(self.nlps, sub, self.attempts[0], rho, res.x)
-                s.solves += 1
-                if np.isfinite(v):
-                    memory.mark(where, v)
-                if v > IMPOSSIBLE and len(combo) > 1 and not s.late():
-                    self._prefix_impossible(s, combo[:-1], rho, res.x)
+                if s.late():  # left to the next search at this footstep
+                    memory.suspected(where, res.x)
+                else:
+                    self._geometric(s, sub, combo, rho, res.x)
+
+    def _geometric(
+        self, s: _Search, sub: FapaProblem, combo: tuple[int, ...], rho: float, x: np.ndarray
+    ) -> float:
+        """The geometric test of a leaf (and of its siblings when it fails); its violation."""
+        memory, where = self.memory.at(s.problem.l), (*s.where, combo)
+        v = geometric_violation(self.nlps, sub, self.attempts[0], rho, x)
+        s.solves += 1
+        if np.isfinite(v):
+            memory.mark(where, v)
+        if v > IMPOSSIBLE and len(combo) > 1 and not s.late():
+            self._prefix_impossible(s, combo[:-1], rho, x)
+        return v
 
     @staticmethod
     def _prefix_key(s: _Search, prefix: tuple[int, ...]) -> tuple[object, ...]:
@@ -358,16 +440,19 @@ class VFapaBranch(VFapa):
         d = len(node.assigned)
         opts = s.forward(node.assigned)
         bound, x, relaxed = node.bound, node.guess, None
-        relaxed_cost = bound
+        relaxed_cost, doubtful = bound, False
         if s.reachable(node.assigned) >= RELAX_LEAVES:
             out: tuple[float, np.ndarray | None, float | None] | None
-            if node.relaxed is not None:  # its parent's relaxed solution is its own
+            if node.done is not None:  # deferred: relaxed already
+                out = node.done
+            elif node.relaxed is not None:  # its parent's relaxed solution is its own
                 s.reused += 1
                 out = (self._relaxed_bound(s, node.assigned, opts, node.relaxed), x, node.relaxed)
+                doubtful = node.doubtful
             elif s.late():
                 return
             else:
-                out = self._relax(s, node, opts)
+                out, doubtful = self._relax(s, node, opts)
             if out is None:
                 s.pruned += 1
                 return
@@ -375,6 +460,9 @@ class VFapaBranch(VFapa):
             bound = max(bound, relaxed_cost)
             if bound >= s.incumbent - 1e-12:
                 s.pruned += 1
+                return
+            if doubtful and s.best is None:
+                s.defer(node, (bound, x, relaxed))
                 return
             if s.best is None and x is not None:
                 self._dive(s, node.assigned, x)
@@ -390,7 +478,9 @@ class VFapaBranch(VFapa):
                 same = relaxed  # x is feasible for the child's relaxation: its solution too
                 child_bound = max(child_bound, self._relaxed_bound(s, child, child_opts, same))
             est = relaxed_cost + (0.0 if x is None else self._move(s, x, d, k))
-            s.push(max(est, child_bound), child_bound, child, x, same)
+            s.push(
+                max(est, child_bound), child_bound, child, x, same, doubtful and same is not None
+            )
 
     def _fits(self, s: _Search, x: np.ndarray, opts: list[list[int]]) -> bool:
         """Whether x satisfies the patch rows and height bounds of the relaxation of ``opts``."""
@@ -442,8 +532,11 @@ class VFapaBranch(VFapa):
 
     def _relax(
         self, s: _Search, node: _Node, opts: list[list[int]]
-    ) -> tuple[float, np.ndarray | None, float | None] | None:
-        """The relaxation's cost bound, solution and its deviation cost (None: infeasible, prune).
+    ) -> tuple[tuple[float, np.ndarray | None, float | None] | None, bool]:
+        """The relaxation's cost bound, solution and its deviation cost (None: infeasible,
+        prune), and whether it is doubtful: its solution violates (21) or (12)/(14)
+        beyond tolerance (elastic, the violation below :data:`INFEASIBLE`), or the
+        solve failed (no solution: the parent's bound).
 
         ``opts``: the options of each footstep the node's completions use.
         """
@@ -452,48 +545,44 @@ class VFapaBranch(VFapa):
         known = memory.violation(where)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
-            return None
+            return None, False
+        margin = self.params.margin
+        if memory.least((s.state, key), margin) >= INFEASIBLE:  # pruned at a larger margin
+            s.impossible += 1
+            return None, False
         start = memory.start(key)
-        guess, high = (node.guess, False) if start is None else start
+        guess = node.guess if start is None else start[0]
         rp = self.relaxation.problem(s.problem, opts, node.assigned, guess)
-        rho, limit = self.params.elastic_weight, self._bound(np.zeros(3))
-        rho *= nlp_solve.ESCALATE_FACTOR if high else 1.0
-        name = self.attempts[0]
+        # With a hundred times the elastic weight at once (as a leaf's retry): the
+        # deviation cost of its solution bounds the cost as one at ρ does (at any
+        # weight), and a violation that stays >= INFEASIBLE prunes without the solve
+        # at ρ first.
+        rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
+        limit, name = self._bound(np.zeros(3)), self.attempts[0]
         run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, form="relaxed")
         s.solves += 1
         s.relaxations += 1
-        infeasible = (
-            run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE
-        )
-        if infeasible and not high:
-            # Infeasible, or ρ below a multiplier: the violation must hold with 100 ρ.
-            if s.late():
-                memory.keep(key, run.x)
-                return node.bound, None, None
-            rho *= nlp_solve.ESCALATE_FACTOR
-            high = True
-            run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, run.x, form="relaxed")
-            s.solves += 1
-            infeasible = (
-                run.success and nlp_solve.violation(run.slack, self.params.margin) >= INFEASIBLE
-            )
-        memory.keep(key, run.x if run.success else None, high)
+        violation = nlp_solve.violation(run.slack, margin)
+        infeasible = run.success and violation >= INFEASIBLE
+        memory.keep(key, run.x if run.success else None, True)
         if infeasible:
             log.debug("relaxation %s: infeasible", node.assigned)
             geometric = np.max(run.slack[3:], initial=0.0) > np.max(run.slack[:3])
+            if np.max(run.slack[3:], initial=0.0) <= nlp_solve.GEO_TOL:  # on (21) alone
+                memory.pruned((s.state, key), margin, float(np.max(run.slack[:3])))
             if known is None and geometric and not s.late():  # can (12)/(14) hold?
                 v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
                 s.solves += 1
                 if np.isfinite(v):
                     memory.mark(where, v)
-            return None
+            return None, False
         if not run.success:
-            return node.bound, None, None  # no information: keep the parent's bound
+            return (node.bound, None, None), True  # no information: the parent's bound
         vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
         deviation = float(np.sum(self.params.weights * (vals - rp.candidate) ** 2))
         bound = self._relaxed_bound(s, node.assigned, opts, deviation)
         log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)
-        return bound, run.x, deviation
+        return (bound, run.x, deviation), violation > 0.0
 
     def _relaxed_bound(
         self, s: _Search, assigned: tuple[int, ...], opts: list[list[int]], deviation: float
@@ -513,7 +602,7 @@ class VFapaBranch(VFapa):
             f"branch and bound: {s.solves} solves, {s.relaxations} relaxations "
             f"({s.reused} reused), "
             f"{s.leaves} assignments solved, {s.impossible} known impossible, "
-            f"{s.pruned} nodes pruned"
+            f"{s.pruned} nodes pruned, {s.deferred} deferred, {s.repeated} failed before"
         )
         if s.timed_out:
             note += f", {BUDGET_SPENT}"

@@ -19,12 +19,24 @@ l (18) and nearly the same state:
   margins (that solution satisfies the ε-margin problem: a plan at ε at
   most that costly exists, up to the independent check), else the least
   violating;
+- the relaxations that a search at a larger margin M pruned on (21), by a
+  least violation v: at a margin m the same relaxation misses (21) by
+  v − (M − m) (the bound of (21) is W d/2 − margin, and the least violation
+  of each point moves by exactly the difference), and is pruned without a
+  solve when that is still at least the pruning threshold;
+- the F-FAPA solves that gave no plan, with their status, per problem
+  (the state, t_k, the plans, the margin) and assignment: the search after
+  the refinement of the same run (:meth:`~fapa.adaptation.strategy.Fapa.refine`
+  of the current plan's patches and the candidate's) does not solve them
+  again (the same NLP from its own last solution);
 - an assignment (or a relaxation of a partial one) whose kinematic region
   (12), yaw bounds and patches (14) cannot hold together, whatever the
   state, stays impossible: the geometric test (:func:`geometric_violation`)
   is the same NLP with the rows of (21) dropped and a hundred times the
   elastic weight, whose least violation of (12)/(14) is then not traded
-  against the cost. Like every NLP solve here, it is local.
+  against the cost. Like every NLP solve here, it is local. A search whose
+  deadline came before the test of a leaf off (12)/(14) leaves its solution
+  to the next search, which makes the test before solving that leaf.
 
 Both are forgotten when the current footstep changes.
 """
@@ -67,6 +79,14 @@ def geometric_violation(
     return float(np.max(run.slack[3:], initial=0.0))
 
 
+def problem_key(problem: FapaProblem) -> tuple[Hashable, ...]:
+    """What an F-FAPA solve of ``problem`` depends on, besides its patches and margin."""
+    st = problem.state
+    state = np.concatenate([st.com, st.com_velocity, st.zmp]).tobytes()
+    plans = problem.current.tobytes() + problem.candidate.tobytes()
+    return (problem.t, problem.n, problem.fixed, state, plans)
+
+
 def geometry_key(problem: FapaProblem, choice: Hashable) -> tuple[Hashable, ...]:
     """What the geometric test of a choice of patches depends on, besides the world and robot."""
     fixed = tuple(
@@ -84,6 +104,13 @@ class SearchMemory:
         self.impossible: dict[Hashable, float] = {}
         self.reach: dict[Hashable, Reachable] = {}
         """The reachability prefilter's result per pose of footstep l and options."""
+        self.relaxed: dict[Hashable, list[tuple[float, float]]] = {}
+        """Per problem and relaxation: (margin, least violation of (21)) of its solves
+        that pruned it on (21)."""
+        self.failed: dict[Hashable, str] = {}
+        self.suspects: dict[Hashable, np.ndarray] = {}
+        """Per assignment: a solution off (12)/(14) whose geometric test a deadline cut."""
+        """Per problem and assignment: the status of its F-FAPA solve that gave no plan."""
         self.gaps: dict[tuple[float, float], list[tuple[float, float, tuple[int, ...]]]] = {}
         """Per (t_k, margin): (least violation of (21), cost, assignment) of the solves
         that failed on (21) alone."""
@@ -95,6 +122,9 @@ class SearchMemory:
             self.starts.clear()
             self.impossible.clear()
             self.reach.clear()
+            self.failed.clear()
+            self.suspects.clear()
+            self.relaxed.clear()
             self.gaps.clear()
         return self
 
@@ -109,6 +139,16 @@ class SearchMemory:
                 self.starts.clear()
             self.starts[key] = (x, escalated)
 
+    def suspect(self, key: Hashable) -> np.ndarray | None:
+        """A solution of an assignment off (12)/(14) whose geometric test was not made
+        (None: none), once: its test is then made."""
+        return self.suspects.pop(key, None)
+
+    def suspected(self, key: Hashable, x: np.ndarray) -> None:
+        if len(self.suspects) >= LIMIT:
+            self.suspects.clear()
+        self.suspects[key] = x
+
     def violation(self, key: Hashable) -> float | None:
         """The least violation of (12)/(14) known for an assignment (None: unknown)."""
         return self.impossible.get(key)
@@ -117,6 +157,28 @@ class SearchMemory:
         if len(self.impossible) >= LIMIT:
             self.impossible.clear()
         self.impossible[key] = violation
+
+    def failure(self, key: Hashable) -> str | None:
+        """The status of a solve of this problem and assignment that gave no plan (None: none)."""
+        return self.failed.get(key)
+
+    def fail(self, key: Hashable, status: str) -> None:
+        if len(self.failed) >= LIMIT:
+            self.failed.clear()
+        self.failed[key] = status
+
+    def pruned(self, key: Hashable, margin: float, violation: float) -> None:
+        """Note that a relaxation's solve at ``margin`` [m] missed (21) by ``violation``."""
+        if len(self.relaxed) >= LIMIT:
+            self.relaxed.clear()
+        self.relaxed.setdefault(key, []).append((margin, violation))
+
+    def least(self, key: Hashable, margin: float) -> float:
+        """The least violation [m] of (21) a relaxation's solves at larger margins M than
+        ``margin`` [m] imply at ``margin``: theirs minus M − ``margin`` (0: none noted)."""
+        return max(
+            (v - (m - margin) for m, v in self.relaxed.get(key, ()) if m > margin), default=0.0
+        )
 
     def near(
         self, t: float, margin: float, combo: tuple[int, ...], gap: float, cost: float

@@ -288,7 +288,7 @@ def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
         problem = branch.build(AdaptInput(st, plan, plan, t))
         reach = branch.reach.filter(problem, branch.options(problem))
         s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
-        root = branch._relax(s, _Node(0.0, 0, 0, 0.0, ()), s.forward(()))
+        root, _ = branch._relax(s, _Node(0, 0.0, 0, 0, 0.0, ()), s.forward(()))
         assert root is not None
         _, x, deviation = root
         for c in s.children(()):
@@ -296,7 +296,7 @@ def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
             if x is None or not branch._fits(s, x, opts):
                 continue
             branch.memory = type(branch.memory)()  # a solve from scratch
-            own = branch._relax(s, _Node(0.0, -1, 1, 0.0, (c,)), opts)
+            own, _ = branch._relax(s, _Node(0, 0.0, -1, 1, 0.0, (c,)), opts)
             assert own is not None
             assert own[2] == pytest.approx(deviation, rel=1e-4, abs=1e-7)
             reused += 1
@@ -374,3 +374,39 @@ def test_a_leaf_whose_first_footsteps_cannot_hold_spares_its_siblings(
         own = memory.violation((*geometry_key(problem, ())[:-1], combo))
         spared += n == 0 and own is None  # skipped for its first footsteps alone
     assert spared
+
+
+def test_a_search_without_a_plan_solves_each_relaxation_once_and_reaches_a_plan_sooner(
+    template, params, stone_world, monkeypatch
+):
+    """Relaxations at a hundred times ρ at once, nodes whose relaxed solution violates (21)
+    deferred while no plan is held: the first plan in far fewer solves (33-38 before on
+    these pushes), the same plan as the enumeration when run to the end."""
+    world, plan, traj = stone_world
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    relaxed: list[float] = []  # the elastic weight of every relaxation solve with (21)
+    run_nlp = nlp_solve.run_nlp
+
+    def spy(nlps, problem, name, rho, bound, x0=None, form="fixed"):
+        if form == "relaxed" and np.all(np.isfinite(bound)):
+            relaxed.append(rho)
+        return run_nlp(nlps, problem, name, rho, bound, x0, form)
+
+    monkeypatch.setattr(nlp_solve, "run_nlp", spy)
+    first = 0
+    for k, quarter, kick in ((451, 3, 0.12), (520, 4, 0.11), (700, 5, 0.12)):
+        t, st = traj[k]
+        ang = quarter * math.pi / 4 + 0.4
+        dv = kick * np.array([math.cos(ang), math.sin(ang), 0.0])
+        at = AdaptInput(LipState(st.com, st.com_velocity + dv, st.zmp), plan, plan, t)
+        branch = make_fapa(template, world, params, "v-fapa", "default")
+        relaxed.clear()
+        res = branch.adapt(at, soft_deadline=time.perf_counter() - 1.0)  # to its first plan
+        assert res.found and not res.complete, res.status
+        first += res.solves
+        assert relaxed and all(r == 100.0 * branch.params.elastic_weight for r in relaxed)
+        assert f"{len(relaxed)} relaxations" in res.status  # one solve each
+        full = make_fapa(template, world, params, "v-fapa", "default").adapt(at)
+        _agree(enum.adapt(at), full)
+        assert full.solves <= 25, full.status
+    assert first <= 45  # 104 before
