@@ -229,21 +229,16 @@ def _dense_solve(kmat, rhs):
 
 
 @njit(cache=True)
-def _range_space_step(state, g, b, lower, upper, y, ay, hinv, ha, aha, x, lam):
+def _range_space_step(state, k, g, b, lower, upper, y, ay, hinv, ha, aha, x, lam):
     """The fixed-bounds step through the precomputed H⁻¹, for few active bounds.
 
     With y = H⁻¹ g, X = H⁻¹ (a νᵀ + Σ_r μ_r e_{i_r} e_{j_r}ᵀ) − y: one (m + k)-square
     system for the m multipliers ν of aᵀX = b and the k multipliers μ of the active
-    bounds X[i_r, j_r] = l or u (the Gram matrix of those constraints in the H⁻¹
-    metric). Writes the iterate ``x`` and the bound multipliers λ = −μ into ``lam``;
-    False when that matrix is singular.
+    bounds X[i_r, j_r] = l or u (``k``: their number; the Gram matrix of those
+    constraints in the H⁻¹ metric). Writes the iterate ``x`` and the bound
+    multipliers λ = −μ into ``lam``; False when that matrix is singular.
     """
     n, m = g.shape
-    k = 0
-    for i in range(n):
-        for j in range(m):
-            if state[i, j] != 0:
-                k += 1
     ii = np.empty(k, np.int64)
     jj = np.empty(k, np.int64)
     fixed = np.empty(k)
@@ -411,7 +406,7 @@ def _active_set(
                         s += a[i] * y[i, j]
                     ay[j] = s
                 have_y = True
-            ok = _range_space_step(state, g, b, lower, upper, y, ay, hinv, ha, aha, x, lam)
+            ok = _range_space_step(state, k, g, b, lower, upper, y, ay, hinv, ha, aha, x, lam)
         else:
             ok = _fixed_bounds_step(state, g, b, lower, upper, diag, off, a, x, lam)
         if not ok:

@@ -92,7 +92,6 @@ import itertools
 import logging
 import math
 import time
-from collections.abc import Hashable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -173,7 +172,7 @@ class _Search:
         self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
         self.counts = self.reach.completions
         self.where = geometry_key(self.problem, ())[:-1]  # + (choice,): a memory key
-        self.state: tuple[Hashable, ...] = ()  # problem_key
+        self.state = problem_key(self.problem)
         self.root: list[list[int]] | None = None
         self.root = self.forward(())
 
@@ -190,8 +189,8 @@ class _Search:
         relaxed: float | None = None,
         doubtful: bool = False,
     ) -> None:
-        node = _Node(0, key, -len(assigned), next(self._seq), bound, assigned, guess, relaxed)
-        node.doubtful = doubtful
+        depth, seq = -len(assigned), next(self._seq)
+        node = _Node(0, key, depth, seq, bound, assigned, guess, relaxed, doubtful=doubtful)
         heapq.heappush(self.queue, node)
 
     def defer(self, node: _Node, done: tuple[float, np.ndarray | None, float | None]) -> None:
@@ -296,7 +295,6 @@ class VFapaBranch(VFapa):
             return AdaptResult.failure(problem, msg, 0, t0)
         bounds = self.lower_bounds(problem, reach.options)
         s = _Search(problem, reach, bounds, deadline, soft_deadline)
-        s.state = problem_key(problem)
         # First the assignment a search at a larger margin at t_k (the robust
         # one before this) came nearest to a plan with (SearchMemory.nearest),
         # then the current plan's.
@@ -328,7 +326,6 @@ class VFapaBranch(VFapa):
         links = [np.ones((len(a), len(b)), dtype=bool) for a, b in itertools.pairwise(options)]
         reach = Reachable(options, links)
         s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
-        s.state = problem_key(problem)
         for combo in dict.fromkeys((current, home)):
             if not s.late():
                 self._leaf(s, combo, None)

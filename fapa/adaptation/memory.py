@@ -44,6 +44,7 @@ Both are forgotten when the current footstep changes.
 from __future__ import annotations
 
 from collections.abc import Hashable
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -87,6 +88,16 @@ def problem_key(problem: FapaProblem) -> tuple[Hashable, ...]:
     return (problem.t, problem.n, problem.fixed, state, plans)
 
 
+_Table = TypeVar("_Table", bound=dict[Any, Any])
+
+
+def _room(table: _Table) -> _Table:
+    """The table, emptied first when it holds :data:`LIMIT` entries (memory stays bounded)."""
+    if len(table) >= LIMIT:
+        table.clear()
+    return table
+
+
 def geometry_key(problem: FapaProblem, choice: Hashable) -> tuple[Hashable, ...]:
     """What the geometric test of a choice of patches depends on, besides the world and robot."""
     fixed = tuple(
@@ -108,9 +119,9 @@ class SearchMemory:
         """Per problem and relaxation: (margin, least violation of (21)) of its solves
         that pruned it on (21)."""
         self.failed: dict[Hashable, str] = {}
+        """Per problem and assignment: the status of its F-FAPA solve that gave no plan."""
         self.suspects: dict[Hashable, np.ndarray] = {}
         """Per assignment: a solution off (12)/(14) whose geometric test a deadline cut."""
-        """Per problem and assignment: the status of its F-FAPA solve that gave no plan."""
         self.gaps: dict[tuple[float, float], list[tuple[float, float, tuple[int, ...]]]] = {}
         """Per (t_k, margin): (least violation of (21), cost, assignment) of the solves
         that failed on (21) alone."""
@@ -119,13 +130,16 @@ class SearchMemory:
         """Itself, emptied if the current footstep is no longer ``l``."""
         if l != self.l:
             self.l = l
-            self.starts.clear()
-            self.impossible.clear()
-            self.reach.clear()
-            self.failed.clear()
-            self.suspects.clear()
-            self.relaxed.clear()
-            self.gaps.clear()
+            for table in (
+                self.starts,
+                self.impossible,
+                self.reach,
+                self.failed,
+                self.suspects,
+                self.relaxed,
+                self.gaps,
+            ):
+                table.clear()
         return self
 
     def start(self, key: Hashable) -> tuple[np.ndarray, bool] | None:
@@ -135,9 +149,7 @@ class SearchMemory:
 
     def keep(self, key: Hashable, x: np.ndarray | None, escalated: bool = False) -> None:
         if x is not None:
-            if len(self.starts) >= LIMIT:
-                self.starts.clear()
-            self.starts[key] = (x, escalated)
+            _room(self.starts)[key] = (x, escalated)
 
     def suspect(self, key: Hashable) -> np.ndarray | None:
         """A solution of an assignment off (12)/(14) whose geometric test was not made
@@ -145,33 +157,25 @@ class SearchMemory:
         return self.suspects.pop(key, None)
 
     def suspected(self, key: Hashable, x: np.ndarray) -> None:
-        if len(self.suspects) >= LIMIT:
-            self.suspects.clear()
-        self.suspects[key] = x
+        _room(self.suspects)[key] = x
 
     def violation(self, key: Hashable) -> float | None:
         """The least violation of (12)/(14) known for an assignment (None: unknown)."""
         return self.impossible.get(key)
 
     def mark(self, key: Hashable, violation: float) -> None:
-        if len(self.impossible) >= LIMIT:
-            self.impossible.clear()
-        self.impossible[key] = violation
+        _room(self.impossible)[key] = violation
 
     def failure(self, key: Hashable) -> str | None:
         """The status of a solve of this problem and assignment that gave no plan (None: none)."""
         return self.failed.get(key)
 
     def fail(self, key: Hashable, status: str) -> None:
-        if len(self.failed) >= LIMIT:
-            self.failed.clear()
-        self.failed[key] = status
+        _room(self.failed)[key] = status
 
     def pruned(self, key: Hashable, margin: float, violation: float) -> None:
         """Note that a relaxation's solve at ``margin`` [m] missed (21) by ``violation``."""
-        if len(self.relaxed) >= LIMIT:
-            self.relaxed.clear()
-        self.relaxed.setdefault(key, []).append((margin, violation))
+        _room(self.relaxed).setdefault(key, []).append((margin, violation))
 
     def least(self, key: Hashable, margin: float) -> float:
         """The least violation [m] of (21) a relaxation's solves at larger margins M than
@@ -185,9 +189,7 @@ class SearchMemory:
     ) -> None:
         """Note that ``combo``'s solve at (t_k, margin) missed (21) alone, by ``gap`` [m],
         at ``cost``."""
-        if len(self.gaps) >= LIMIT:
-            self.gaps.clear()
-        self.gaps.setdefault((t, margin), []).append((gap, cost, combo))
+        _room(self.gaps).setdefault((t, margin), []).append((gap, cost, combo))
 
     def nearest(self, t: float, margin: float) -> tuple[int, ...] | None:
         """Of the failed solves noted at t_k with a larger margin M than ``margin`` [m]:

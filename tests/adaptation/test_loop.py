@@ -14,6 +14,19 @@ from fapa.mpc import LipState
 from .cases import nominal
 
 
+def _count_refinements(monkeypatch) -> list[float]:
+    """The t_k of every ``VFapaBranch.refine`` call from now on."""
+    refined: list[float] = []
+    refine = VFapaBranch.refine
+
+    def counted(self, at, **kwargs):
+        refined.append(at.t)
+        return refine(self, at, **kwargs)
+
+    monkeypatch.setattr(VFapaBranch, "refine", counted)
+    return refined
+
+
 def test_the_loop_runs_fapa_at_10_hz_or_at_once_when_the_margin_is_low(template, scenes, params):
     world, plan = scenes["empty"]
     loop = AdaptationLoop.create(template, world, params, "f-fapa", "default", plan)
@@ -96,14 +109,7 @@ def test_scheduled_runs_refine_once_a_search_at_the_footstep_found_a_robust_plan
 ):
     world, plan = scenes["two-patches"]
     loop = AdaptationLoop.create(template, world, params, "v-fapa", "default", plan, math.inf)
-    refined = []
-    refine = VFapaBranch.refine
-
-    def counted(self, at, **kwargs):
-        refined.append(at.t)
-        return refine(self, at, **kwargs)
-
-    monkeypatch.setattr(VFapaBranch, "refine", counted)
+    refined = _count_refinements(monkeypatch)
     t, st = nominal("two-patches", plan, params)[450]
     pushed = LipState(st.com, st.com_velocity + [-0.15, 0.0, 0.0], st.zmp)
     assert loop.due(451, -1e-3)
@@ -166,14 +172,7 @@ def test_a_run_that_holds_a_plan_when_a_deadline_ends_it_is_not_continued_at_onc
     assert res.found and not res.complete and res.margin >= loop.robust_margin - 1e-6
     assert not loop.due(452, 0.01)  # its verified plan is in use: not continued at once
     # A robust plan settles the footstep: the next scheduled run refines.
-    refined = []
-    refine = VFapaBranch.refine
-
-    def counted(self, at, **kwargs):
-        refined.append(at.t)
-        return refine(self, at, **kwargs)
-
-    monkeypatch.setattr(VFapaBranch, "refine", counted)
+    refined = _count_refinements(monkeypatch)
     assert loop.due(460, 0.01)
     loop.step(AdaptInput(pushed, new, plan, t))
     assert refined == [t]
