@@ -113,6 +113,9 @@ from fapa.adaptation.vfapa import VFapa
 
 log = logging.getLogger(__name__)
 
+Options = tuple[tuple[int, ...], ...]
+"""Per footstep l+1 .. l+F', the patches it may use."""
+
 INFEASIBLE = nlp_solve.ESCALATE
 """A relaxation whose least violation reaches this [m] prunes its node."""
 RELAX_LEAVES = 9
@@ -121,6 +124,23 @@ costs about one leaf solve and prunes its node only a fraction of the time: at t
 enumeration's largest pushes, 9 needs 10-35 % fewer NLP solves per search than 3 on the
 benchmark's stepping stones and stairs, and on ``two-patches`` (at most 2 x 2 x 2
 leaves) as few as the enumeration."""
+
+
+class _Point:
+    """A relaxed solution's footsteps l+1 .. l+F', with the estimates asked of it.
+
+    A node's children share their parent's relaxed solution: each asks whether
+    it fits their relaxations (:meth:`VFapaBranch._fits`) and what moving one of
+    its footsteps onto a patch costs (:meth:`VFapaBranch._move`), mostly of the
+    same footsteps and patches.
+    """
+
+    def __init__(self, x: np.ndarray, n: int) -> None:
+        self.x = x
+        self.xy = [np.array([x[X * n + i + 1], x[Y * n + i + 1]]) for i in range(n - 1)]
+        self.z = [float(x[Z * n + i + 1]) for i in range(n - 1)]
+        self.moves: dict[int, np.ndarray] = {}  # per footstep, over its options
+        self.fits: dict[tuple[int, tuple[int, ...]], bool] = {}
 
 
 @dataclass(order=True)
@@ -170,11 +190,12 @@ class _Search:
     def __post_init__(self) -> None:
         self.options = self.reach.options
         self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
+        self.arrays = [np.asarray(o, dtype=np.int64) for o in self.options]
         self.counts = self.reach.completions
         self.where = geometry_key(self.problem, ())[:-1]  # + (choice,): a memory key
         self.state = problem_key(self.problem)
-        self.root: list[list[int]] | None = None
-        self.root = self.forward(())
+        self._forward: dict[tuple[int, ...], Options] = {}
+        self._points: dict[int, _Point] = {}
 
     @property
     def incumbent(self) -> float:
@@ -226,20 +247,30 @@ class _Search:
         row = self.reach.links[d - 1][self.index[d - 1][assigned[-1]]]
         return [k for k, ok in zip(self.options[d], row, strict=True) if ok]
 
-    def forward(self, assigned: tuple[int, ...]) -> list[list[int]]:
+    def forward(self, assigned: tuple[int, ...]) -> Options:
         """Per footstep, the options that the reachable completions of ``assigned`` use."""
-        if not assigned and self.root is not None:
-            return self.root
-        out = [[k] for k in assigned]
-        if len(assigned) == len(self.options):
-            return out
-        cur = self.children(assigned)
-        out.append(cur)
-        for i in range(len(assigned), len(self.options) - 1):
-            rows = self.reach.links[i][[self.index[i][k] for k in cur]]
-            cur = [k for k, ok in zip(self.options[i + 1], np.any(rows, axis=0), strict=True) if ok]
-            out.append(cur)
-        return out
+        hit = self._forward.get(assigned)
+        if hit is not None:
+            return hit
+        out: list[tuple[int, ...]] = [(k,) for k in assigned]
+        if len(assigned) < len(self.options):
+            cur = self.children(assigned)
+            out.append(tuple(cur))
+            for i in range(len(assigned), len(self.options) - 1):
+                rows = self.reach.links[i][[self.index[i][k] for k in cur]]
+                cur = [
+                    k for k, ok in zip(self.options[i + 1], np.any(rows, axis=0), strict=True) if ok
+                ]
+                out.append(tuple(cur))
+        self._forward[assigned] = result = tuple(out)
+        return result
+
+    def point(self, x: np.ndarray) -> _Point:
+        """The footsteps of a relaxed solution, with the estimates its children ask for."""
+        hit = self._points.get(id(x))
+        if hit is None or hit.x is not x:
+            hit = self._points[id(x)] = _Point(x, self.problem.n)
+        return hit
 
     def reachable(self, assigned: tuple[int, ...]) -> float:
         """The number of reachable full assignments that extend ``assigned``."""
@@ -247,7 +278,7 @@ class _Search:
             return float(np.sum(self.counts[0])) if self.counts else 1.0
         return float(self.counts[len(assigned) - 1][self.index[len(assigned) - 1][assigned[-1]]])
 
-    def separable(self, assigned: tuple[int, ...], opts: list[list[int]]) -> float:
+    def separable(self, assigned: tuple[int, ...], opts: Options) -> float:
         """Lower bound of the separable cost over the completions not solved yet.
 
         ``opts``: :meth:`forward` of ``assigned``.
@@ -411,7 +442,7 @@ class VFapaBranch(VFapa):
     def _prefix_key(s: _Search, prefix: tuple[int, ...]) -> tuple[object, ...]:
         """The memory key of the relaxation of ``prefix``'s completions (as :meth:`_relax`'s)."""
         opts = s.forward(prefix)
-        return ("relaxed", prefix, *(tuple(o) for o in opts[len(prefix) :]))
+        return ("relaxed", prefix, *opts[len(prefix) :])
 
     def _prefix_impossible(
         self, s: _Search, prefix: tuple[int, ...], rho: float, x: np.ndarray
@@ -479,17 +510,19 @@ class VFapaBranch(VFapa):
                 max(est, child_bound), child_bound, child, x, same, doubtful and same is not None
             )
 
-    def _fits(self, s: _Search, x: np.ndarray, opts: list[list[int]]) -> bool:
+    def _fits(self, s: _Search, x: np.ndarray, opts: Options) -> bool:
         """Whether x satisfies the patch rows and height bounds of the relaxation of ``opts``."""
-        p, n = s.problem, s.problem.n
+        pt, fixed = s.point(x), s.problem.fixed
         for i, o in enumerate(opts):
-            if p.fixed[i]:
+            if fixed[i]:
                 continue
-            a, b = self.relaxation.rows(o)
-            xy = np.array([x[X * n + i + 1], x[Y * n + i + 1]])
-            lo, hi = self.relaxation.heights(o)
-            z = x[Z * n + i + 1]
-            if np.any(a @ xy > b + nlp_solve.GEO_TOL) or not lo - 1e-9 <= z <= hi + 1e-9:
+            ok = pt.fits.get((i, o))
+            if ok is None:
+                a, b = self.relaxation.rows(o)
+                lo, hi = self.relaxation.heights(o)
+                inside = not np.any(a @ pt.xy[i] > b + nlp_solve.GEO_TOL)
+                ok = pt.fits[(i, o)] = inside and lo - 1e-9 <= pt.z[i] <= hi + 1e-9
+            if not ok:
                 return False
         return True
 
@@ -497,11 +530,11 @@ class VFapaBranch(VFapa):
         """Solve the reachable completion nearest to a relaxed solution (if not solved yet)."""
         d, m = len(assigned), len(s.options)
         # Backward: the cheapest continuation from each option of each footstep.
-        cost = [np.array([self._move(s, x, m - 1, k) for k in s.options[m - 1]])]
+        cost = [self._moves(s, x, m - 1)]
         for i in range(m - 2, d - 1, -1):
             link = s.reach.links[i]
             later = np.where(link, cost[0][None, :], math.inf).min(axis=1)
-            cost.insert(0, later + np.array([self._move(s, x, i, k) for k in s.options[i]]))
+            cost.insert(0, later + self._moves(s, x, i))
         combo = list(assigned)
         allowed = np.array([k in s.children(assigned) for k in s.options[d]])
         for i in range(d, m):
@@ -517,18 +550,25 @@ class VFapaBranch(VFapa):
 
     def _move(self, s: _Search, x: np.ndarray, i: int, k: int) -> float:
         """The cost of moving footstep l+1+i of a relaxed solution onto patch k (an estimate)."""
-        fp, n = self.params, s.problem.n
-        xy = np.array([x[X * n + i + 1], x[Y * n + i + 1]])
-        dist = self.geometry.polygons[k].nearest(xy)[1]
-        dz = x[Z * n + i + 1] - self.world.patches[k].z
-        out = min(fp.w_x, fp.w_y) * dist**2 + fp.w_z * dz**2
-        cand = s.problem.candidate_patches[i]
-        if k != cand and cand in s.options[i]:
-            out += 2.0 * fp.w_b
-        return float(out)
+        return float(self._moves(s, x, i)[s.index[i][k]])
+
+    def _moves(self, s: _Search, x: np.ndarray, i: int) -> np.ndarray:
+        """:meth:`_move` onto each option of footstep l+1+i, in the order of ``s.options[i]``."""
+        pt = s.point(x)
+        hit = pt.moves.get(i)
+        if hit is None:
+            fp, ks = self.params, s.arrays[i]
+            dist = self.geometry.distances(pt.xy[i], ks)
+            dz = pt.z[i] - self.geometry.heights[ks]
+            hit = min(fp.w_x, fp.w_y) * dist**2 + fp.w_z * dz**2
+            cand = s.problem.candidate_patches[i]
+            if cand in s.index[i]:
+                hit[ks != cand] += 2.0 * fp.w_b
+            pt.moves[i] = hit
+        return hit
 
     def _relax(
-        self, s: _Search, node: _Node, opts: list[list[int]]
+        self, s: _Search, node: _Node, opts: Options
     ) -> tuple[tuple[float, np.ndarray | None, float | None] | None, bool]:
         """The relaxation's cost bound, solution and its deviation cost (None: infeasible,
         prune), and whether it is doubtful: its solution violates (21) or (12)/(14)
@@ -537,7 +577,7 @@ class VFapaBranch(VFapa):
 
         ``opts``: the options of each footstep the node's completions use.
         """
-        key = ("relaxed", node.assigned, *(tuple(o) for o in opts[len(node.assigned) :]))
+        key = ("relaxed", node.assigned, *opts[len(node.assigned) :])
         memory, where = self.memory.at(s.problem.l), (*s.where, key)
         known = memory.violation(where)
         if known is not None and known > IMPOSSIBLE:
@@ -582,7 +622,7 @@ class VFapaBranch(VFapa):
         return (bound, run.x, deviation), violation > 0.0
 
     def _relaxed_bound(
-        self, s: _Search, assigned: tuple[int, ...], opts: list[list[int]], deviation: float
+        self, s: _Search, assigned: tuple[int, ...], opts: Options, deviation: float
     ) -> float:
         """A relaxation's deviation cost plus 2 w_b per patch change its completions all make."""
         p = s.problem

@@ -1,4 +1,10 @@
-"""What FAPA precomputes of the robot and the world: kinematic rows, patches, reach."""
+"""What FAPA precomputes of the robot and the world: kinematic rows, patches, reach.
+
+The distances of a point to many patches at once (the search's estimates and
+bounds, the reachability prefilter) run as a numba-compiled loop over a
+table of the patches' rows and edges: the same arithmetic as
+:meth:`ConvexPolygon.nearest`, without a Python call per patch and edge.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from shapely.geometry import Polygon
 
 from fapa.adaptation.problem import FapaProblem, Z
@@ -55,10 +62,58 @@ class ConvexPolygon:
         for x0, y0, ex, ey, sq in self.edges:
             s = min(max(((px - x0) * ex + (py - y0) * ey) / sq, 0.0), 1.0)
             cx, cy = x0 + s * ex, y0 + s * ey
-            d = math.hypot(cx - px, cy - py)
+            dx, dy = cx - px, cy - py
+            d = math.sqrt(dx * dx + dy * dy)  # (as _distances: hypot may differ by an ulp)
             if d < best:
                 best, bx, by = d, cx, cy
         return np.array([bx, by]), best
+
+
+class _PatchTable:
+    """Every patch's rows (a_x, a_y, b) and edges (x0, y0, e_x, e_y, |e|²), padded to R."""
+
+    def __init__(self, polygons: Sequence[ConvexPolygon], rows: int) -> None:
+        n = len(polygons)
+        self.rows = np.zeros((n, rows, 3))
+        self.edges = np.zeros((n, rows, 5))
+        self.n_rows = np.array([len(p.rows) for p in polygons], dtype=np.int64)
+        self.n_edges = np.array([len(p.edges) for p in polygons], dtype=np.int64)
+        for k, poly in enumerate(polygons):
+            self.rows[k, : len(poly.rows)] = poly.rows
+            self.edges[k, : len(poly.edges)] = poly.edges
+
+
+@njit(cache=True)
+def _distances(
+    px: float,
+    py: float,
+    patches: np.ndarray,
+    rows: np.ndarray,
+    edges: np.ndarray,
+    n_rows: np.ndarray,
+    n_edges: np.ndarray,
+) -> np.ndarray:  # pragma: no cover  (compiled; tested through Geometry.distances)
+    out = np.empty(len(patches))
+    for j in range(len(patches)):
+        k = patches[j]
+        inside = True
+        for r in range(n_rows[k]):
+            if rows[k, r, 0] * px + rows[k, r, 1] * py > rows[k, r, 2]:
+                inside = False
+                break
+        if inside:
+            out[j] = 0.0
+            continue
+        best = np.inf
+        for r in range(n_edges[k]):
+            x0, y0, ex, ey, sq = edges[k, r]
+            s = min(max(((px - x0) * ex + (py - y0) * ey) / sq, 0.0), 1.0)
+            dx, dy = x0 + s * ex - px, y0 + s * ey - py
+            d = math.sqrt(dx * dx + dy * dy)
+            if d < best:
+                best = d
+        out[j] = best
+    return out
 
 
 def _kinematic_rows(robot: RobotParams, side: str) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +149,7 @@ class Geometry:
         n_options: 1 + most patches adjacent to one (patch choices per footstep).
         patch_dist: (R, R) distances between patches [m].
         polygons: each patch's polygon.
+        heights: (R,) each patch's height [m].
         kin_rows, patch_rows: the same data as plain floats, for the checks.
     """
 
@@ -112,6 +168,9 @@ class Geometry:
         self.n_options = 1 + max((len(a) for a in world.adjacency), default=0)
         self.patch_dist = _patch_distances(world)
         self.polygons = [ConvexPolygon.of(p) for p in world.patches]
+        self.heights = np.array(zs, dtype=float)
+        self._table = _PatchTable(self.polygons, self.n_rows)
+        self.distances(np.zeros(2), np.zeros(1, dtype=np.int64))  # compile (or load) now
         # Plain floats: a handful of values, where numpy costs more than it saves.
         self.kin_rows = {
             side: ([tuple(map(float, r)) for r in nrm], [float(o) for o in off])
@@ -125,6 +184,12 @@ class Geometry:
             for p in world.patches
         ]
         self._patch_memo: dict[tuple[float, float, float], int] = {}
+
+    def distances(self, p: np.ndarray, patches: np.ndarray) -> np.ndarray:
+        """The distance [m] of the point p (2,) to each of the patches' polygons (indices,
+        int64): :meth:`ConvexPolygon.nearest`'s, for many patches at once."""
+        t = self._table
+        return _distances(float(p[0]), float(p[1]), patches, t.rows, t.edges, t.n_rows, t.n_edges)
 
     def patch_of(self, f: Footstep) -> int:
         """The patch of a footstep (the one containing it at its height)."""

@@ -107,10 +107,8 @@ class Reach:
                 m = np.ones((1, len(ks)), dtype=bool)
             elif prev.point is not None:
                 m = self._from_point(prev, ks, sides[i + 1])[None, :]
-            elif prev.patches:
-                m = np.stack([self._from_patch(prev, a, ks, sides[i + 1]) for a in prev.patches])
-            else:  # the previous footstep has no option left: neither has this one
-                m = np.zeros((0, len(ks)), dtype=bool)
+            else:  # (none when the previous footstep has no option left)
+                m = self._from_patches(prev, np.asarray(prev.patches, dtype=int), ks, sides[i + 1])
             keep = np.any(m, axis=0)
             out.append([int(k) for k in ks[keep]])
             if i:
@@ -144,25 +142,27 @@ class Reach:
         geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
         shift, radius = self._shift(prev, side)
         dz = self.heights[ks] - prev.point[2]
-        ok = (dz >= b.dz.low - tol) & (dz <= b.dz.high + tol)
-        for j, k in enumerate(ks):
-            if ok[j]:
-                poly = geo.polygons[k]
-                ok[j] = (
-                    poly.nearest(prev.point[:2])[1] <= geo.reach + tol
-                    and poly.nearest(prev.point[:2] + shift)[1] <= radius + tol
-                )
-        return ok
-
-    def _from_patch(self, prev: _Where, a: int, ks: np.ndarray, side: str) -> np.ndarray:
-        """Which patches ks a footstep of ``side`` can reach from anywhere on patch a."""
-        geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
-        shift, radius = self._shift(prev, side)
-        dz = self.heights[ks] - self.heights[a]
-        gap = np.linalg.norm(self.centres[ks] - self.centres[a] - shift, axis=1)
         return (
             (dz >= b.dz.low - tol)
             & (dz <= b.dz.high + tol)
-            & (geo.patch_dist[a, ks] <= geo.reach + tol)
-            & (gap - self.radii[ks] - self.radii[a] <= radius + tol)
+            & (geo.distances(prev.point[:2], ks) <= geo.reach + tol)
+            & (geo.distances(prev.point[:2] + shift, ks) <= radius + tol)
+        )
+
+    def _from_patches(
+        self, prev: _Where, prevs: np.ndarray, ks: np.ndarray, side: str
+    ) -> np.ndarray:
+        """(|prevs|, |ks|): which patches ks a footstep of ``side`` can reach from anywhere
+        on each patch of prevs."""
+        geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
+        shift, radius = self._shift(prev, side)
+        dz = self.heights[ks][None, :] - self.heights[prevs][:, None]
+        gap = np.linalg.norm(
+            self.centres[ks][None, :, :] - self.centres[prevs][:, None, :] - shift, axis=2
+        )
+        return (
+            (dz >= b.dz.low - tol)
+            & (dz <= b.dz.high + tol)
+            & (geo.patch_dist[np.ix_(prevs, ks)] <= geo.reach + tol)
+            & (gap - self.radii[ks][None, :] - self.radii[prevs][:, None] <= radius + tol)
         )

@@ -11,12 +11,13 @@ patch changes already decided.
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
-from shapely.geometry import MultiPoint
-from shapely.geometry.polygon import orient
+import shapely
 
 from fapa.adaptation.geometry import Geometry
 from fapa.adaptation.problem import FapaProblem, Z
@@ -27,7 +28,7 @@ def hull_rows(geometry: Geometry, options: Sequence[int]) -> tuple[np.ndarray, n
 
     R is the NLP's number of patch rows (padded with 0 · p ≤ 1); a hull with
     more edges is replaced by its bounding box, or by no row at all when
-    even that has too many.
+    even that has too many. The hull is GEOS's, counter-clockwise.
     """
     rows = geometry.n_rows
     a, b = np.zeros((rows, 2)), np.ones(rows)
@@ -37,16 +38,21 @@ def hull_rows(geometry: Geometry, options: Sequence[int]) -> tuple[np.ndarray, n
         a[: len(p.b)], b[: len(p.b)] = p.A, p.b
         return a, b
     pts = np.concatenate([patches[k].vertices for k in options])
-    hull = orient(MultiPoint(pts).convex_hull, 1.0)  # (from the array: 4x faster than tuples)
-    v = np.asarray(hull.exterior.coords)[:-1]
-    if len(v) > rows:
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        v = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-        if len(v) > rows:
+    # (of a line through the points: the hull of its points, without a geometry per point)
+    ring = shapely.get_coordinates(shapely.convex_hull(shapely.linestrings(pts))).tolist()
+    area2 = sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in itertools.pairwise(ring))
+    if area2 < 0.0:  # clockwise
+        ring.reverse()
+    if len(ring) - 1 > rows:
+        (x0, y0), (x1, y1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
+        ring = [[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]
+        if len(ring) - 1 > rows:
             return a, b
-    e = np.roll(v, -1, axis=0) - v
-    nrm = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
-    a[: len(v)], b[: len(v)] = nrm, np.einsum("ij,ij->i", nrm, v)
+    for j, ((x0, y0), (x1, y1)) in enumerate(itertools.pairwise(ring)):
+        ex, ey = x1 - x0, y1 - y0
+        norm = math.sqrt(ex * ex + ey * ey)
+        nx, ny = ey / norm, -ex / norm
+        a[j, 0], a[j, 1], b[j] = nx, ny, nx * x0 + ny * y0
     return a, b
 
 
@@ -56,6 +62,7 @@ class Relaxation:
     def __init__(self, geometry: Geometry) -> None:
         self.geometry = geometry
         self._hulls: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._heights: dict[tuple[int, ...], tuple[float, float]] = {}
 
     def rows(self, options: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
         key = tuple(sorted(options))
@@ -68,13 +75,19 @@ class Relaxation:
 
     def heights(self, options: Sequence[int]) -> tuple[float, float]:
         """The lowest and highest of the options' heights [m]."""
-        zs = [self.geometry.world.patches[k].z for k in options]
-        return min(zs), max(zs)
+        key = tuple(options)
+        hit = self._heights.get(key)
+        if hit is None:
+            if len(self._heights) > 4096:
+                self._heights.clear()
+            zs = [self.geometry.world.patches[k].z for k in key]
+            hit = self._heights[key] = (min(zs), max(zs))
+        return hit
 
     def problem(
         self,
         problem: FapaProblem,
-        options: list[list[int]],
+        options: Sequence[Sequence[int]],
         assigned: Sequence[int],
         guess: np.ndarray | None,
     ) -> FapaProblem:
@@ -92,7 +105,7 @@ class Relaxation:
         a = np.zeros((n - 1, self.geometry.n_rows, 2))
         b = np.ones((n - 1, self.geometry.n_rows))
         for i, opts in enumerate(options):
-            chosen = [assigned[i]] if i < len(assigned) else opts
+            chosen = (assigned[i],) if i < len(assigned) else opts
             a[i], b[i] = self.rows(chosen)
             if not problem.fixed[i]:
                 lbx[Z * n + i + 1], ubx[Z * n + i + 1] = self.heights(chosen)

@@ -22,6 +22,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import ClassVar
 
+import numpy as np
+
 from fapa.adaptation.names import Mode
 from fapa.adaptation.problem import AdaptResult, FapaProblem, Z
 from fapa.adaptation.strategy import BUDGET_SPENT, Fapa
@@ -48,27 +50,21 @@ class VFapa(Fapa):
         return out
 
     def lower_bounds(
-        self, problem: FapaProblem, options: list[list[int]]
+        self, problem: FapaProblem, options: Sequence[Sequence[int]]
     ) -> list[dict[int, float]]:
         """Per footstep and option, a lower bound on that choice's part of the cost."""
         fp = self.params
         w_xy = min(fp.w_x, fp.w_y)
         out = []
         for i, opts in enumerate(options):
-            cand = problem.candidate[i + 1]
-            d: dict[int, float] = {}
-            for kk in opts:
-                if problem.fixed[i]:
-                    d[kk] = 0.0  # constant; counted in the exact cost
-                    continue
-                p = self.world.patches[kk]
-                dist = self.geometry.polygons[kk].nearest(cand[:2])[1]
-                d[kk] = (
-                    (2.0 * fp.w_b if kk != problem.candidate_patches[i] else 0.0)
-                    + w_xy * dist**2
-                    + fp.w_z * (cand[Z] - p.z) ** 2
-                )
-            out.append(d)
+            if problem.fixed[i]:
+                out.append(dict.fromkeys(opts, 0.0))  # constant; counted in the exact cost
+                continue
+            cand, ks = problem.candidate[i + 1], np.asarray(opts, dtype=np.int64)
+            dist = self.geometry.distances(cand[:2], ks)
+            change = np.where(ks != problem.candidate_patches[i], 2.0 * fp.w_b, 0.0)
+            bound = change + w_xy * dist**2 + fp.w_z * (cand[Z] - self.geometry.heights[ks]) ** 2
+            out.append(dict(zip(opts, bound.tolist(), strict=True)))
         return out
 
 

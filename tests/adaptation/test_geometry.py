@@ -6,7 +6,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
-from fapa.adaptation.geometry import ConvexPolygon
+from fapa.adaptation.geometry import ConvexPolygon, Geometry
 
 from .stones import stones
 
@@ -28,3 +28,18 @@ def test_the_nearest_point_of_a_patch_is_shapelys(template):
                 ref = nearest_points(shape.exterior, Point(p))[0]
                 assert np.hypot(q[0] - ref.x, q[1] - ref.y) < 1e-9
     assert inside > 50
+
+
+def test_the_distances_to_many_patches_are_the_nearest_points(template):
+    world, _ = stones(template)
+    geometry = Geometry(template, world)
+    rng = np.random.default_rng(1)
+    ks = np.arange(len(world.patches), dtype=np.int64)
+    zero = 0
+    for p in rng.uniform(geometry.xy_lo + 0.8, geometry.xy_hi - 0.8, size=(300, 2)):
+        d = geometry.distances(p, ks)
+        assert np.array_equal(d, [poly.nearest(p)[1] for poly in geometry.polygons])
+        zero += int(np.count_nonzero(d == 0.0))
+        some = rng.choice(ks, size=5)  # any subset, in any order, repeats
+        assert np.array_equal(geometry.distances(p, some), d[some])
+    assert zero > 30  # points inside patches as well as outside
