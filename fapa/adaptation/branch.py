@@ -62,7 +62,9 @@ has the same test made on its siblings together (the relaxation of its last
 footstep over the options that can follow its first ones), once per prefix:
 when (12)/(14) cannot hold there either, the siblings are skipped (on the
 benchmark's stepping stones a prefix such as (46, 29, ·) that no third
-footstep completes otherwise cost a solve and a test per sibling).
+footstep completes otherwise cost a solve and a test per sibling); a
+siblings' test a deadline cut is made by the next search before it solves a
+sibling.
 
 What is exact and what is not: the prefilter, the forward options, the
 separable bound, the reuse of a parent's relaxed solution, the cutoff and
@@ -372,14 +374,20 @@ class VFapaBranch(VFapa):
         s.solved.add(combo)
         p = s.problem
         memory, where = self.memory.at(p.l), (*s.where, combo)
+        rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
         known = memory.violation(where)
         if known is None and len(combo) > 1:  # its first footsteps' own impossibility
-            known = memory.violation((*s.where, self._prefix_key(s, combo[:-1])))
+            prefix = (*s.where, self._prefix_key(s, combo[:-1]))
+            siblings = memory.suspect(prefix) if not s.late() else None
+            if siblings is not None:  # a deadline left the siblings' test to this search
+                self._prefix_impossible(s, combo[:-1], rho, siblings)
+            known = memory.violation(prefix)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
             return
-        done = (s.state, self.params.margin, combo)
+        margin = self.params.margin
+        done = (s.state, margin, combo)
         failed = memory.failure(done)
         if failed is not None:  # solved with no plan for this problem (by a refinement)
             s.repeated += 1
@@ -396,7 +404,6 @@ class VFapaBranch(VFapa):
             sub = self.with_patches(p, combo)
         else:
             sub = p
-        rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
         suspect = memory.suspect(where) if known is None and not s.late() else None
         if suspect is not None:  # a deadline left its geometric test to this search
             if self._geometric(s, sub, combo, rho, suspect) > IMPOSSIBLE:
@@ -408,7 +415,7 @@ class VFapaBranch(VFapa):
         memory.keep(("leaf", combo), res.x, res.escalated)
         if not res.found and math.isfinite(res.gap) and res.x is not None:
             cost = self.cost(sub, nlp_solve.subplan_of(sub, res.x))
-            memory.near(p.t, self.params.margin, combo, res.gap, cost)
+            memory.near(p.t, margin, combo, res.gap, cost)
         if not res.found and res.complete and NOT_BETTER not in res.status:
             memory.fail(done, res.status)
         log.debug("leaf %s: %s, cost %.5f, %s", combo, res.found, res.cost, res.status)
@@ -434,8 +441,11 @@ class VFapaBranch(VFapa):
         s.solves += 1
         if np.isfinite(v):
             memory.mark(where, v)
-        if v > IMPOSSIBLE and len(combo) > 1 and not s.late():
-            self._prefix_impossible(s, combo[:-1], rho, x)
+        if v > IMPOSSIBLE and len(combo) > 1:
+            if s.late():  # the siblings' test left to the next search at this footstep
+                memory.suspected((*s.where, self._prefix_key(s, combo[:-1])), x)
+            else:
+                self._prefix_impossible(s, combo[:-1], rho, x)
         return v
 
     @staticmethod

@@ -23,7 +23,10 @@ l (18) and nearly the same state:
   least violation v: at a margin m the same relaxation misses (21) by
   v − (M − m) (the bound of (21) is W d/2 − margin, and the least violation
   of each point moves by exactly the difference), and is pruned without a
-  solve when that is still at least the pruning threshold;
+  solve when that is still at least the pruning threshold (not so a leaf's
+  solve: at the elastic weight ρ its violation is traded against the cost,
+  and on the benchmark's ``two-patches`` an assignment the robust search
+  missed by more than 3.5 mm gave the ε-margin plan);
 - the F-FAPA solves that gave no plan, with their status, per problem
   (the state, t_k, the plans, the margin) and assignment: the search after
   the refinement of the same run (:meth:`~fapa.adaptation.strategy.Fapa.refine`
@@ -35,8 +38,9 @@ l (18) and nearly the same state:
   is the same NLP with the rows of (21) dropped and a hundred times the
   elastic weight, whose least violation of (12)/(14) is then not traded
   against the cost. Like every NLP solve here, it is local. A search whose
-  deadline came before the test of a leaf off (12)/(14) leaves its solution
-  to the next search, which makes the test before solving that leaf.
+  deadline came before the test of a leaf off (12)/(14), or of its siblings
+  after it failed, leaves its solution to the next search, which makes the
+  test before solving that leaf or a sibling.
 
 Both are forgotten when the current footstep changes.
 """
@@ -121,7 +125,8 @@ class SearchMemory:
         self.failed: dict[Hashable, str] = {}
         """Per problem and assignment: the status of its F-FAPA solve that gave no plan."""
         self.suspects: dict[Hashable, np.ndarray] = {}
-        """Per assignment: a solution off (12)/(14) whose geometric test a deadline cut."""
+        """Per assignment (or its siblings' relaxation): a solution off (12)/(14) whose
+        geometric test a deadline cut."""
         self.gaps: dict[tuple[float, float], list[tuple[float, float, tuple[int, ...]]]] = {}
         """Per (t_k, margin): (least violation of (21), cost, assignment) of the solves
         that failed on (21) alone."""
@@ -152,8 +157,9 @@ class SearchMemory:
             _room(self.starts)[key] = (x, escalated)
 
     def suspect(self, key: Hashable) -> np.ndarray | None:
-        """A solution of an assignment off (12)/(14) whose geometric test was not made
-        (None: none), once: its test is then made."""
+        """A solution of an assignment off (12)/(14) whose geometric test (or its
+        siblings', under the key of their relaxation) was not made (None: none),
+        once: the test is then made."""
         return self.suspects.pop(key, None)
 
     def suspected(self, key: Hashable, x: np.ndarray) -> None:

@@ -376,6 +376,67 @@ def test_a_leaf_whose_first_footsteps_cannot_hold_spares_its_siblings(
     assert spared
 
 
+def test_a_siblings_test_a_deadline_cut_is_made_by_the_next_search(
+    template, params, stone_world, monkeypatch
+):
+    import fapa.adaptation.branch as branch_module
+    from fapa.adaptation.branch import _Search
+    from fapa.adaptation.memory import IMPOSSIBLE
+
+    world, plan, traj = stone_world
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    t, st = traj[451]
+    ang = 0.75 * math.pi + 0.4
+    kick = 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
+    at = AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t)
+    real = branch_module.geometric_violation
+    cut: list[bool] = []  # the deadline comes right after a leaf's test that fails
+
+    def leaf_test(nlps, problem, *args, **kwargs):
+        v = real(nlps, problem, *args, **kwargs)
+        if v > IMPOSSIBLE and kwargs.get("form", "fixed") == "fixed":
+            cut.append(True)
+        return v
+
+    late = _Search.late
+
+    def deadline(self):
+        if cut:
+            self.timed_out = True
+        return late(self)
+
+    monkeypatch.setattr(branch_module, "geometric_violation", leaf_test)
+    monkeypatch.setattr(_Search, "late", deadline)
+    first = branch.adapt(at)
+    assert cut and not first.complete
+    left = [k for k in branch.memory.suspects if k[-1][0] == "relaxed"]
+    assert len(left) == 1  # the siblings' test, left to the next search
+    prefix = left[0][-1][1]
+    monkeypatch.setattr(branch_module, "geometric_violation", real)
+    cut.clear()
+    events: list[tuple[str, tuple[int, ...]]] = []  # ("test", prefix) or ("solve", leaf)
+    siblings, leaf = VFapaBranch._prefix_impossible, VFapaBranch._leaf
+
+    def spy_siblings(self, s, p, rho, x):
+        events.append(("test", p))
+        siblings(self, s, p, rho, x)
+
+    def spy_leaf(self, s, combo, guess):
+        n = s.solves
+        leaf(self, s, combo, guess)
+        if s.solves > n and combo[:-1] == prefix:
+            events.append(("solve", combo))
+
+    monkeypatch.setattr(VFapaBranch, "_prefix_impossible", spy_siblings)
+    monkeypatch.setattr(VFapaBranch, "_leaf", spy_leaf)
+    res = branch.adapt(at)
+    _agree(enum.adapt(at), res)
+    assert not branch.memory.suspects
+    mine = [e for e in events if e[0] == "solve" or e[1] == prefix]
+    assert mine and mine[0] == ("test", prefix)  # made before any sibling was solved
+
+
 def test_a_search_without_a_plan_solves_each_relaxation_once_and_reaches_a_plan_sooner(
     template, params, stone_world, monkeypatch
 ):
