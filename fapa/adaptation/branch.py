@@ -439,8 +439,7 @@ class VFapaBranch(VFapa):
         memory, where = self.memory.at(s.problem.l), (*s.where, combo)
         v = geometric_violation(self.nlps, sub, self.attempts[0], rho, x)
         s.solves += 1
-        if np.isfinite(v):
-            memory.mark(where, v)
+        memory.mark(where, v)
         if v > IMPOSSIBLE and len(combo) > 1:
             if s.late():  # the siblings' test left to the next search at this footstep
                 memory.suspected((*s.where, self._prefix_key(s, combo[:-1])), x)
@@ -470,8 +469,7 @@ class VFapaBranch(VFapa):
         rp = self.relaxation.problem(s.problem, s.forward(prefix), prefix, x)
         v = geometric_violation(self.nlps, rp, self.attempts[0], rho, rp.x0, form="relaxed")
         s.solves += 1
-        if np.isfinite(v):
-            memory.mark(key, v)
+        memory.mark(key, v)
 
     def _expand(self, s: _Search, node: _Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""
@@ -620,8 +618,7 @@ class VFapaBranch(VFapa):
             if known is None and geometric and not s.late():  # can (12)/(14) hold?
                 v = geometric_violation(self.nlps, rp, name, rho, run.x, form="relaxed")
                 s.solves += 1
-                if np.isfinite(v):
-                    memory.mark(where, v)
+                memory.mark(where, v)
             return None, False
         if not run.success:
             return (node.bound, None, None), True  # no information: the parent's bound

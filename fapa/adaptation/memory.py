@@ -37,7 +37,11 @@ l (18) and nearly the same state:
   state, stays impossible: the geometric test (:func:`geometric_violation`)
   is the same NLP with the rows of (21) dropped and a hundred times the
   elastic weight, whose least violation of (12)/(14) is then not traded
-  against the cost. Like every NLP solve here, it is local. A search whose
+  against the cost. Like every NLP solve here, it is local; one that fails
+  (on the full-body plants mostly at the SQP's iteration limit, 3-4 ms) is
+  noted too and not made again at this footstep (the same NLP from about
+  the same start: at every tick of a run of urgent runs on the Talos walk it
+  failed again). A search whose
   deadline came before the test of a leaf off (12)/(14), or of its siblings
   after it failed, leaves its solution to the next search, which makes the
   test before solving that leaf or a sibling.
@@ -166,10 +170,12 @@ class SearchMemory:
         _room(self.suspects)[key] = x
 
     def violation(self, key: Hashable) -> float | None:
-        """The least violation of (12)/(14) known for an assignment (None: unknown)."""
+        """The least violation of (12)/(14) known for an assignment (None: not tested;
+        NaN: its test's solve failed)."""
         return self.impossible.get(key)
 
     def mark(self, key: Hashable, violation: float) -> None:
+        """Note a geometric test's result (NaN when its solve failed: not made again)."""
         _room(self.impossible)[key] = violation
 
     def failure(self, key: Hashable) -> str | None:

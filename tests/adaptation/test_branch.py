@@ -437,6 +437,34 @@ def test_a_siblings_test_a_deadline_cut_is_made_by_the_next_search(
     assert mine and mine[0] == ("test", prefix)  # made before any sibling was solved
 
 
+def test_a_geometric_test_whose_solve_failed_is_not_made_again(
+    template, params, stone_world, monkeypatch
+):
+    import fapa.adaptation.branch as branch_module
+
+    world, plan, traj = stone_world
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    t, st = traj[451]
+    ang = 0.75 * math.pi + 0.4
+    kick = 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
+    at = AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t)
+    tests = [0]
+
+    def failing(*args, **kwargs):  # as the SQP at its iteration limit
+        tests[0] += 1
+        return math.nan
+
+    monkeypatch.setattr(branch_module, "geometric_violation", failing)
+    branch.adapt(at)
+    made = tests[0]
+    assert made  # the leaves off (12)/(14) asked for tests
+    # The next search at this footstep, from a slightly different state (its
+    # leaves are solved again: they are not the same problem's).
+    nxt = AdaptInput(LipState(st.com, st.com_velocity + 1.02 * kick, st.zmp), plan, plan, t)
+    res = branch.adapt(nxt)
+    assert res.solves and tests[0] == made  # none made again
+
+
 def test_a_search_without_a_plan_solves_each_relaxation_once_and_reaches_a_plan_sooner(
     template, params, stone_world, monkeypatch
 ):

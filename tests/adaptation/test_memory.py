@@ -105,3 +105,12 @@ def test_the_eps_search_is_pointed_where_a_search_at_a_larger_margin_came_neares
     assert memory.nearest(1.0, robust) is None
     assert memory.nearest(3.0, 1e-5) is None
     assert memory.at(4).nearest(1.0, 1e-5) is None
+
+
+def test_a_failed_geometric_test_is_known_as_tried():
+    memory = SearchMemory().at(2)
+    assert memory.violation("a") is None  # not tested
+    memory.mark("a", math.nan)
+    v = memory.violation("a")
+    assert v is not None and math.isnan(v)  # tested: not again, not impossible
+    assert memory.at(3).violation("a") is None  # forgotten at the next footstep
