@@ -107,7 +107,7 @@ from fapa.adaptation.memory import (
     problem_key,
 )
 from fapa.adaptation.names import Formulation, NlpSolver
-from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z, footstep_values
+from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z
 from fapa.adaptation.reach import Reach, Reachable
 from fapa.adaptation.relax import Relaxation
 from fapa.adaptation.strategy import BUDGET_SPENT, NOT_BETTER
@@ -414,7 +414,7 @@ class VFapaBranch(VFapa):
         res = self.solve(sub, s.end, s.incumbent, escalated=high)
         memory.keep(("leaf", combo), res.x, res.escalated)
         if not res.found and math.isfinite(res.gap) and res.x is not None:
-            cost = self.cost(sub, nlp_solve.subplan_of(sub, res.x))
+            cost = self.value_cost(sub, nlp_solve.values_of(sub, res.x))
             memory.near(p.t, margin, combo, res.gap, cost)
         if not res.found and res.complete and NOT_BETTER not in res.status:
             memory.fail(done, res.status)
@@ -622,7 +622,7 @@ class VFapaBranch(VFapa):
             return None, False
         if not run.success:
             return (node.bound, None, None), True  # no information: the parent's bound
-        vals = footstep_values(list(nlp_solve.subplan_of(rp, run.x)))
+        vals = nlp_solve.values_of(rp, run.x)
         deviation = float(np.sum(self.params.weights * (vals - rp.candidate) ** 2))
         bound = self._relaxed_bound(s, node.assigned, opts, deviation)
         log.debug("relaxation %s: bound %.5f, incumbent %.5f", node.assigned, bound, s.incumbent)

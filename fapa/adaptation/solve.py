@@ -119,13 +119,20 @@ def violation(slack: np.ndarray, margin: float) -> float:
     return 0.0
 
 
-def subplan_of(problem: FapaProblem, x: np.ndarray) -> tuple[Footstep, ...]:
-    """The footsteps l .. l+F' of a decision vector (fixed entries exactly their values)."""
+def values_of(problem: FapaProblem, x: np.ndarray) -> np.ndarray:
+    """(n, 6) values of footsteps l .. l+F' of a decision vector (fixed entries exactly
+    their values), in the order of :data:`fapa.adaptation.problem.FIELDS`."""
     n = problem.n
     x = x[: 6 * n].copy()
     same = problem.lbx == problem.ubx
     x[same] = problem.lbx[same]
-    vals = x.reshape(6, n).T
+    return x.reshape(6, n).T
+
+
+def subplan_of(problem: FapaProblem, x: np.ndarray) -> tuple[Footstep, ...]:
+    """The footsteps l .. l+F' of a decision vector (fixed entries exactly their values)."""
+    n = problem.n
+    vals = values_of(problem, x)
     sides = [f.side for f in problem.current_subplan]
     return tuple(
         Footstep(

@@ -247,8 +247,12 @@ class Fapa(abc.ABC):
 
     def cost(self, problem: FapaProblem, steps: Sequence[Footstep]) -> float:
         """The cost of an adapted subplan: the weighted squared deviation from the candidate."""
-        vals = footstep_values(list(steps))
-        return float(np.sum(self.params.weights * (vals - problem.candidate) ** 2))
+        return self.value_cost(problem, footstep_values(list(steps)))
+
+    def value_cost(self, problem: FapaProblem, values: np.ndarray) -> float:
+        """:meth:`cost` of a subplan's (n, 6) values (:func:`~fapa.adaptation.solve.values_of`
+        of a decision vector: no footsteps made)."""
+        return float(np.sum(self.params.weights * (values - problem.candidate) ** 2))
 
     # ------------------------------------------------------------------ F-FAPA solve
 
@@ -335,7 +339,7 @@ class Fapa(abc.ABC):
             gap = math.nan if geometric else float(np.max(run.slack[:3]))
             return _Try(status, solves, final=True, x=run.x, escalated=high, gap=gap)
         if math.isfinite(cutoff):
-            cost = self.cost(problem, nlp_solve.subplan_of(problem, run.x))
+            cost = self.value_cost(problem, nlp_solve.values_of(problem, run.x))
             if cost >= cutoff - 1e-12:
                 msg = f"{status}; cost {cost:.5f}: {NOT_BETTER}"
                 return _Try(msg, solves, final=True, x=run.x, escalated=high)

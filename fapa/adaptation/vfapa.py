@@ -27,7 +27,6 @@ import numpy as np
 from fapa.adaptation.names import Mode
 from fapa.adaptation.problem import AdaptResult, FapaProblem, Z
 from fapa.adaptation.strategy import BUDGET_SPENT, Fapa
-from fapa.plan import Footstep
 
 
 class VFapa(Fapa):
@@ -35,9 +34,9 @@ class VFapa(Fapa):
 
     mode: ClassVar[Mode] = "v-fapa"
 
-    def cost(self, problem: FapaProblem, steps: Sequence[Footstep]) -> float:
+    def value_cost(self, problem: FapaProblem, values: np.ndarray) -> float:
         """The deviation cost plus 2 w_b per footstep on another patch than its candidate's."""
-        return super().cost(problem, steps) + 2.0 * self.params.w_b * problem.changes
+        return super().value_cost(problem, values) + 2.0 * self.params.w_b * problem.changes
 
     def options(self, problem: FapaProblem) -> list[list[int]]:
         """Patches each footstep l+1 .. l+F' may be assigned to (candidate's first)."""
