@@ -157,6 +157,7 @@ class AdaptationLoop:
     _settled: int | None = None  # the footstep at which the scheduled runs refine
     _margin: float = math.inf  # the margin given to the last due()
     _unfinished: bool = False  # the last run's deadline cut its search
+    _robust_fapa: tuple[Fapa, Fapa] | None = None  # fapa and its robust copy (_robust)
 
     @classmethod
     def create(
@@ -199,7 +200,7 @@ class AdaptationLoop:
         self._last_tick = self._tick
         t0 = time.perf_counter()
         end = t0 + self.budget if math.isfinite(self.budget) else math.inf
-        robust = self.fapa.with_margin(max(self.robust_margin, self.fapa.params.margin))
+        robust = self._robust()
         l = plan.phase_at(t).step
         res, solve_time, nlp = None, 0.0, 0
         scheduled = self._tick % self.period == 0
@@ -227,6 +228,14 @@ class AdaptationLoop:
         l = res.l
         self._differs = new.subplan(l, self.horizon) != candidate.subplan(l, self.horizon)
         return new, res
+
+    def _robust(self) -> Fapa:
+        """The strategy asking for the robust margin (made once: a copy sharing the NLPs)."""
+        margin = max(self.robust_margin, self.fapa.params.margin)
+        made = self._robust_fapa
+        if made is None or made[0] is not self.fapa or made[1].params.margin != margin:
+            made = self._robust_fapa = (self.fapa, self.fapa.with_margin(margin))
+        return made[1]
 
     def _search(self, robust: Fapa, at: AdaptInput, t0: float) -> tuple[AdaptResult, float, int]:
         """The searches of a run: the robust one, then if it found nothing the ε-margin one;

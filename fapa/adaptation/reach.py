@@ -12,7 +12,8 @@ a height change within (12); patches are bounded by circles for the pairs.
 The pair tests are kept (:class:`Reachable`), and a backward pass drops
 options from which no option of the next footstep is reachable. Every test
 only ever over-approximates the reachable set: no feasible assignment is
-dropped.
+dropped. The pair tests run as a numba-compiled loop (the first search at a
+footstep makes them, right after a push).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from fapa.adaptation.geometry import CHECK_TOL, Geometry
 from fapa.adaptation.problem import TH, FapaProblem, X, Y, Z
@@ -29,15 +31,47 @@ from fapa.adaptation.problem import TH, FapaProblem, X, Y, Z
 
 @dataclass(frozen=True)
 class _Disc:
-    """A disc containing one side's kinematic region: centre (2,) and radius [m]."""
+    """A disc containing one side's kinematic region: centre (2,), its norm and radius [m]."""
 
     centre: np.ndarray
+    offset: float
     radius: float
 
 
 def _disc(region: np.ndarray) -> _Disc:
     c = region.mean(axis=0)
-    return _Disc(c, float(np.max(np.linalg.norm(region - c, axis=1))))
+    radius = float(np.max(np.linalg.norm(region - c, axis=1)))
+    return _Disc(c, float(np.linalg.norm(c)), radius)
+
+
+@njit(cache=True)
+def _pairs(
+    prevs: np.ndarray,
+    ks: np.ndarray,
+    heights: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    patch_dist: np.ndarray,
+    shift: np.ndarray,
+    radius: float,
+    reach: float,
+    dz_low: float,
+    dz_high: float,
+    tol: float,
+) -> np.ndarray:  # pragma: no cover  (compiled; tested through Reach.filter)
+    """(|prevs|, |ks|): the height, distance and disc tests of each pair of patches."""
+    out = np.zeros((len(prevs), len(ks)), dtype=np.bool_)
+    for i in range(len(prevs)):
+        a = prevs[i]
+        for j in range(len(ks)):
+            k = ks[j]
+            dz = heights[k] - heights[a]
+            if dz < dz_low - tol or dz > dz_high + tol or patch_dist[a, k] > reach + tol:
+                continue
+            dx = centres[k, 0] - centres[a, 0] - shift[0]
+            dy = centres[k, 1] - centres[a, 1] - shift[1]
+            out[i, j] = math.sqrt(dx * dx + dy * dy) - radii[k] - radii[a] <= radius + tol
+    return out
 
 
 @dataclass(frozen=True)
@@ -88,6 +122,12 @@ class Reach:
             ]
         )
         self.heights = np.array([p.z for p in geometry.world.patches])
+        self._from_patches(
+            _Where(None, (0,), 0.0, 0.0),
+            np.zeros(1, dtype=np.int64),
+            np.zeros(1, dtype=np.int64),
+            "left",
+        )  # compile (or load) now
 
     def filter(self, problem: FapaProblem, options: list[list[int]]) -> Reachable:
         """The options of each footstep l+1 .. l+F' that a kinematically valid subplan can use.
@@ -102,13 +142,14 @@ class Reach:
         out: list[list[int]] = []
         links: list[np.ndarray] = []
         for i, opts in enumerate(options):
-            ks = np.asarray(opts, dtype=int)
+            ks = np.asarray(opts, dtype=np.int64)
             if problem.fixed[i]:
                 m = np.ones((1, len(ks)), dtype=bool)
             elif prev.point is not None:
                 m = self._from_point(prev, ks, sides[i + 1])[None, :]
             else:  # (none when the previous footstep has no option left)
-                m = self._from_patches(prev, np.asarray(prev.patches, dtype=int), ks, sides[i + 1])
+                prevs = np.asarray(prev.patches, dtype=np.int64)
+                m = self._from_patches(prev, prevs, ks, sides[i + 1])
             keep = np.any(m, axis=0)
             out.append([int(k) for k in ks[keep]])
             if i:
@@ -133,7 +174,7 @@ class Reach:
         disc = self.discs[side]
         c, s = math.cos(prev.yaw), math.sin(prev.yaw)
         cx, cy = disc.centre
-        radius = disc.radius + float(np.linalg.norm(disc.centre)) * min(prev.half, math.pi)
+        radius = disc.radius + disc.offset * min(prev.half, math.pi)
         return np.array([c * cx - s * cy, s * cx + c * cy]), radius
 
     def _from_point(self, prev: _Where, ks: np.ndarray, side: str) -> np.ndarray:
@@ -154,15 +195,19 @@ class Reach:
     ) -> np.ndarray:
         """(|prevs|, |ks|): which patches ks a footstep of ``side`` can reach from anywhere
         on each patch of prevs."""
-        geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
+        geo, b = self.geometry, self.geometry.robot.bounds
         shift, radius = self._shift(prev, side)
-        dz = self.heights[ks][None, :] - self.heights[prevs][:, None]
-        gap = np.linalg.norm(
-            self.centres[ks][None, :, :] - self.centres[prevs][:, None, :] - shift, axis=2
-        )
-        return (
-            (dz >= b.dz.low - tol)
-            & (dz <= b.dz.high + tol)
-            & (geo.patch_dist[np.ix_(prevs, ks)] <= geo.reach + tol)
-            & (gap - self.radii[ks][None, :] - self.radii[prevs][:, None] <= radius + tol)
+        return _pairs(
+            prevs,
+            ks,
+            self.heights,
+            self.centres,
+            self.radii,
+            geo.patch_dist,
+            shift,
+            radius,
+            geo.reach,
+            b.dz.low,
+            b.dz.high,
+            CHECK_TOL,
         )
