@@ -28,7 +28,9 @@ in direction (−2, −1, 0).
 
 Writes ``experiments/vfapa/bench.json``, ``bench.md`` (the tables) and
 ``patches.png``, and prints the tables. Timings depend on the machine's
-load: the load average is printed and recorded. The enumeration has no
+load and speed: the load average and the time of a fixed pure-Python loop
+(:func:`python_speed`; a machine shared with others can change speed with
+no load of its own) are printed and recorded. The enumeration has no
 budget, so what it survives does not depend on the machine:
 ``--reuse-exhaustive`` takes its tolerated pushes from ``bench.json``
 instead of bisecting again (its call times are measured again anyway).
@@ -310,7 +312,20 @@ def push_phase(
 # ------------------------------------------------------------------ report
 
 
+def python_speed() -> float:
+    """Wall time [s] of a fixed pure-Python loop (5·10⁶ iterations): the machine's speed now."""
+    t0, acc = time.perf_counter(), 0
+    for i in range(5_000_000):
+        acc += i * i % 7
+    return time.perf_counter() - t0
+
+
 def _machine(m: dict[str, Any]) -> str:
+    speed = (
+        f" A fixed pure-Python loop took {m['speed_start_s']:.2f} → {m['speed_end_s']:.2f} s."
+        if "speed_start_s" in m
+        else ""
+    )
     reused = (
         " The enumeration's tolerated pushes were reused from the previous bench.json "
         "(`--reuse-exhaustive`; it has no budget, so they do not depend on the load)."
@@ -319,7 +334,7 @@ def _machine(m: dict[str, Any]) -> str:
     )
     return (
         f"Load average {m['load_start']:.2f} → {m['load_end']:.2f} on {m['cpus']} CPUs, "
-        f"{m['jobs']} run(s) at a time, {m['wall_s']:.0f} s.{reused}"
+        f"{m['jobs']} run(s) at a time, {m['wall_s']:.0f} s.{speed}{reused}"
     )
 
 
@@ -504,8 +519,11 @@ def main() -> None:
     )
     args = ap.parse_args()
     t0 = time.perf_counter()
-    load0 = os.getloadavg()[0]
-    print(f"load average at start {load0:.2f} ({os.cpu_count()} CPUs)", flush=True)
+    load0, speed0 = os.getloadavg()[0], python_speed()
+    print(
+        f"load average at start {load0:.2f} ({os.cpu_count()} CPUs), speed {speed0:.2f} s",
+        flush=True,
+    )
     scenes = write_worlds()
     path = OUT / "bench.json"  # the other phase's results, if any, are kept
     data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
@@ -523,12 +541,14 @@ def main() -> None:
         new["push"] = push_phase(
             scenes, args.jobs, args.tol, args.push_methods, few, args.directions, pushes
         )
-    load1 = os.getloadavg()[0]
+    load1, speed1 = os.getloadavg()[0], python_speed()
     for phase in new:
         new[phase]["machine"] = {
             "cpus": os.cpu_count(),
             "load_start": load0,
             "load_end": load1,
+            "speed_start_s": round(speed0, 3),
+            "speed_end_s": round(speed1, 3),
             "wall_s": round(time.perf_counter() - t0, 1),
             "jobs": args.jobs,
             "reused_exhaustive": args.reuse_exhaustive,
@@ -545,7 +565,9 @@ def main() -> None:
     )
     plot(data, OUT / "patches.png")
     print(text)
-    print(f"load average at end {load1:.2f}; total {time.perf_counter() - t0:.0f} s")
+    print(
+        f"load average at end {load1:.2f}, speed {speed1:.2f} s; total {time.perf_counter() - t0:.0f} s"
+    )
 
 
 if __name__ == "__main__":
