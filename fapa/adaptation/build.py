@@ -134,7 +134,13 @@ def nlp_sizes(plan: Plan, b: GaitBounds, mp: MpcParams, horizon: int) -> set[tup
 
 
 class ProblemBuilder:
-    """Builds the :class:`FapaProblem` of an adaptation (no solve)."""
+    """Builds the :class:`FapaProblem` of an adaptation (no solve).
+
+    The last problem built is kept: the searches of one FAPA run (the robust
+    one, then the ε-margin one, strategies that share this builder) build
+    the same problem from the same input, whose margin enters only the
+    solves. Problems are immutable: every change is a copy.
+    """
 
     def __init__(self, geometry: Geometry, mpc_params: MpcParams) -> None:
         self.geometry = geometry
@@ -142,6 +148,7 @@ class ProblemBuilder:
         self.bounds = geometry.robot.bounds
         self.mpc_params = mpc_params
         self.sums = SumWeights.of(mpc_params)
+        self._last: tuple[AdaptInput, tuple[object, ...], FapaProblem] | None = None
 
     def build(
         self,
@@ -151,6 +158,25 @@ class ProblemBuilder:
         patches: Sequence[int] | None = None,
     ) -> FapaProblem:
         """The problem of an adaptation; ``free_heights``: (14)'s heights left to big-M (17)."""
+        key = (
+            params.horizon,
+            params.t_change,
+            free_heights,
+            None if patches is None else tuple(patches),
+        )
+        if self._last is not None and self._last[0] is at and self._last[1] == key:
+            return self._last[2]
+        problem = self._build(at, params, free_heights, patches)
+        self._last = (at, key, problem)
+        return problem
+
+    def _build(
+        self,
+        at: AdaptInput,
+        params: FapaParams,
+        free_heights: bool,
+        patches: Sequence[int] | None,
+    ) -> FapaProblem:
         state, plan, candidate, t = at.state, at.plan, at.candidate, at.t
         check_plans(plan, candidate)
         mp, b, geo = self.mpc_params, self.bounds, self.geometry

@@ -53,3 +53,19 @@ def test_an_assignment_of_the_wrong_length_is_refused(scenes, params, solvers):
     t, st = nominal("two-patches", plan, params)[300]
     with pytest.raises(InputError, match="expected 3 patches"):
         solvers["two-patches"]["v-fapa"].build(AdaptInput(st, plan, plan, t), patches=[0])
+
+
+def test_the_searches_of_one_run_share_the_problem_built_from_its_input(scenes, params, solvers):
+    import numpy as np
+
+    _, plan = scenes["two-patches"]
+    t, st = nominal("two-patches", plan, params)[205]
+    fapa = solvers["two-patches"]["v-fapa"]
+    robust = fapa.with_margin(1.5e-3)
+    at = AdaptInput(st, plan, plan, t)
+    first = robust.build(at)
+    assert fapa.build(at) is first  # the same input: built once (the margin is the solves')
+    other = fapa.build(AdaptInput(st, plan, plan, t))  # an equal input, another run
+    assert other is not first
+    assert np.array_equal(other.lbx, first.lbx) and np.array_equal(other.x0, first.x0)
+    assert fapa.build(at, patches=first.patches) is not fapa.build(at)  # not the same call
