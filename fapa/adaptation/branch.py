@@ -25,7 +25,10 @@ Its bound is the largest of
 
 A leaf is the F-FAPA solve of its assignment (with the independent check); a
 solution that costs at least the incumbent is not checked
-(:meth:`~fapa.adaptation.strategy.Fapa.solve`'s cutoff). Nodes are expanded
+(:meth:`~fapa.adaptation.strategy.Fapa.solve`'s cutoff). A search whose
+root has fewer than :data:`RELAX_LEAVES` reachable leaves (no node would be
+relaxed) solves them in the order of their separable bound until it reaches
+the incumbent, without making the tree's nodes. Otherwise nodes are expanded
 best first by an estimate: the parent's relaxed cost plus the cost of moving
 the relaxed footstep onto the child's patch; a node whose bound reaches the
 best verified cost is dropped. While no plan is held, a node whose relaxed
@@ -274,6 +277,12 @@ class _Search:
             hit = self._points[id(x)] = _Point(x, self.problem.n)
         return hit
 
+    def completions(self, assigned: tuple[int, ...]) -> list[tuple[int, ...]]:
+        """Every reachable full assignment that extends ``assigned``."""
+        if len(assigned) == len(self.options):
+            return [assigned]
+        return [c for k in self.children(assigned) for c in self.completions((*assigned, k))]
+
     def reachable(self, assigned: tuple[int, ...]) -> float:
         """The number of reachable full assignments that extend ``assigned``."""
         if not assigned:
@@ -337,6 +346,14 @@ class VFapaBranch(VFapa):
                 continue
             if all(k in o for k, o in zip(first, reach.options, strict=True)):
                 self._leaf(s, first, None)
+        if s.reachable(()) < RELAX_LEAVES:  # no node would be relaxed
+            self._in_order(s)
+        else:
+            self._best_first(s)
+        return self._result(s, t0)
+
+    def _best_first(self, s: _Search) -> None:
+        """The tree, best first from the root, until the queue or the time runs out."""
         s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
             if s.best is not None and s.waiting:
@@ -344,12 +361,26 @@ class VFapaBranch(VFapa):
             node = heapq.heappop(s.queue)
             if node.bound >= s.incumbent - 1e-12:
                 s.pruned += 1
-            elif len(node.assigned) == len(reach.options):
+            elif len(node.assigned) == len(s.options):
                 if node.assigned not in s.solved:
                     self._leaf(s, node.assigned, node.guess)
             else:
                 self._expand(s, node)
-        return self._result(s, t0)
+
+    def _in_order(self, s: _Search) -> None:
+        """The reachable leaves in the order of their separable bound, until it reaches the
+        incumbent: the tree's order when no node is relaxed, without making its nodes."""
+        leaves = sorted(
+            (sum(s.bounds[i][k] for i, k in enumerate(c)), c) for c in s.completions(())
+        )
+        for j, (bound, combo) in enumerate(leaves):
+            if bound >= s.incumbent - 1e-12:
+                s.pruned += len(leaves) - j
+                return
+            if s.late():
+                return
+            if combo not in s.solved:
+                self._leaf(s, combo, None)
 
     def _refine(self, problem: FapaProblem, t0: float, deadline: float) -> AdaptResult:
         """The current plan's and the candidate's assignments alone, as the leaves of a

@@ -67,6 +67,44 @@ def test_on_small_worlds_it_finds_the_enumerations_assignment_and_cost(
     assert changed >= 3  # some of them changed patches
 
 
+def test_a_search_of_few_leaves_solves_them_in_the_order_of_their_bound_without_nodes(
+    template, scenes, params, monkeypatch
+):
+    from fapa.adaptation.branch import RELAX_LEAVES, _Search
+
+    world, _ = scenes["two-patches"]
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
+    solved: list[tuple[_Search, tuple[int, ...]]] = []
+    leaf = VFapaBranch._leaf
+
+    def spy(self, s, combo, guess):
+        solved.append((s, combo))
+        leaf(self, s, combo, guess)
+
+    def no_nodes(self, s, node):
+        raise AssertionError("a node was expanded")
+
+    monkeypatch.setattr(VFapaBranch, "_leaf", spy)
+    monkeypatch.setattr(VFapaBranch, "_expand", no_nodes)
+    rng = np.random.default_rng(11)
+    searched = 0
+    for _ in range(12):
+        case = kicked(rng, "two-patches", scenes, params, vmax=0.35)
+        solved.clear()
+        _agree(enum.adapt(case.at), branch.adapt(case.at))
+        if not solved:
+            continue
+        s = solved[0][0]
+        assert s.reachable(()) < RELAX_LEAVES
+        firsts = {branch.current_patches(s.problem), branch.memory.nearest(s.problem.t, 0.0)}
+        order = [c for _, c in solved if c not in firsts]
+        bound = [sum(s.bounds[i][k] for i, k in enumerate(c)) for c in order]
+        assert bound == sorted(bound)  # after the first ones, by their separable bound
+        searched += len(order) > 1
+    assert searched  # some searches went past their first leaf
+
+
 def test_on_stepping_stones_it_agrees_with_the_enumeration_with_fewer_solves(
     template, params, stone_world
 ):
@@ -245,13 +283,6 @@ def test_after_a_robust_search_the_eps_search_starts_where_that_came_nearest(
     assert at_once  # and a plan at the first solve
 
 
-def _completions(s, prefix):
-    """Every reachable full assignment extending ``prefix`` (by the prefilter's links)."""
-    if len(prefix) == len(s.options):
-        return [prefix]
-    return [c for k in s.children(prefix) for c in _completions(s, (*prefix, k))]
-
-
 def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, params, stone_world):
     from fapa.adaptation.branch import _Search
 
@@ -268,7 +299,7 @@ def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, para
             prefix: tuple[int, ...] = ()
             for _ in range(int(rng.integers(0, len(s.options)))):
                 prefix = (*prefix, int(rng.choice(s.children(prefix))))
-            leaves = _completions(s, prefix)
+            leaves = s.completions(prefix)
             used = [sorted({c[i] for c in leaves}) for i in range(len(s.options))]
             assert [sorted(o) for o in s.forward(prefix)] == used
             checked += 1
