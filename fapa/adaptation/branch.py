@@ -406,13 +406,16 @@ class VFapaBranch(VFapa):
         p = s.problem
         memory, where = self.memory.at(p.l), (*s.where, combo)
         rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
-        known = memory.violation(where)
-        if known is None and len(combo) > 1:  # its first footsteps' own impossibility
+        own = memory.violation(where)  # None: not tested; NaN: its test's solve failed
+        known = own
+        if (own is None or math.isnan(own)) and len(combo) > 1:  # its first footsteps'
             prefix = (*s.where, self._prefix_key(s, combo[:-1]))
             siblings = memory.suspect(prefix) if not s.late() else None
             if siblings is not None:  # a deadline left the siblings' test to this search
                 self._prefix_impossible(s, combo[:-1], rho, siblings)
             known = memory.violation(prefix)
+            if known is None:
+                known = own  # (a failed test of its own is not made again)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"

@@ -496,6 +496,41 @@ def test_a_geometric_test_whose_solve_failed_is_not_made_again(
     assert res.solves and tests[0] == made  # none made again
 
 
+def test_a_leaf_whose_own_test_failed_still_knows_its_first_footsteps_impossible(
+    template, params, stone_world, monkeypatch
+):
+    from fapa.adaptation.memory import IMPOSSIBLE
+
+    world, plan, traj = stone_world
+    branch = make_fapa(template, world, params, "v-fapa", "default")
+    t, st = traj[451]
+    ang = 0.75 * math.pi + 0.4
+    kick = 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
+    branch.adapt(AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t))
+    memory = branch.memory
+    prefixes = {
+        key[-1][1]
+        for key, v in memory.impossible.items()
+        if v > IMPOSSIBLE and key[-1][0] == "relaxed"
+    }
+    assert prefixes
+    cost: dict[tuple[int, ...], int] = {}
+    leaf = VFapaBranch._leaf
+
+    def spy(self, s, combo, guess):
+        if combo[:-1] in prefixes:  # as if its own test had failed
+            memory.mark((*s.where, combo), math.nan)
+        n = s.solves
+        leaf(self, s, combo, guess)
+        cost[combo] = s.solves - n
+
+    monkeypatch.setattr(VFapaBranch, "_leaf", spy)
+    nxt = AdaptInput(LipState(st.com, st.com_velocity + 1.02 * kick, st.zmp), plan, plan, t)
+    branch.adapt(nxt)
+    spared = [c for c in cost if c[:-1] in prefixes]
+    assert spared and all(cost[c] == 0 for c in spared)
+
+
 def test_a_search_without_a_plan_solves_each_relaxation_once_and_reaches_a_plan_sooner(
     template, params, stone_world, monkeypatch
 ):
