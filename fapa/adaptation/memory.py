@@ -38,13 +38,12 @@ l (18) and nearly the same state:
   is the same NLP with the rows of (21) dropped and a hundred times the
   elastic weight, whose least violation of (12)/(14) is then not traded
   against the cost. Like every NLP solve here, it is local; one that fails
-  (on the full-body plants mostly at the SQP's iteration limit, 3-4 ms) is
-  noted too and not made again at this footstep (the same NLP from about
-  the same start: at every tick of a run of urgent runs on the Talos walk it
-  failed again). A search whose
-  deadline came before the test of a leaf off (12)/(14), or of its siblings
-  after it failed, leaves its solution to the next search, which makes the
-  test before solving that leaf or a sibling.
+  (on the Talos walk mostly at the SQP's iteration limit, 3–4 ms) is noted
+  too and not made again at this footstep: the same NLP from about the same
+  start failed again in every urgent run of the ticks that followed. A
+  search whose deadline came before the test of a leaf off (12)/(14), or of
+  its siblings after it failed, leaves its solution to the next search,
+  which makes the test before solving that leaf or a sibling.
 
 Both are forgotten when the current footstep changes.
 """
