@@ -406,16 +406,7 @@ class VFapaBranch(VFapa):
         p = s.problem
         memory, where = self.memory.at(p.l), (*s.where, combo)
         rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
-        own = memory.violation(where)  # None: not tested; NaN: its test's solve failed
-        known = own
-        if (own is None or math.isnan(own)) and len(combo) > 1:  # its first footsteps'
-            prefix = (*s.where, self._prefix_key(s, combo[:-1]))
-            siblings = memory.suspect(prefix) if not s.late() else None
-            if siblings is not None:  # a deadline left the siblings' test to this search
-                self._prefix_impossible(s, combo[:-1], rho, siblings)
-            known = memory.violation(prefix)
-            if known is None:
-                known = own  # (a failed test of its own is not made again)
+        known = self._known(s, combo, rho)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
             s.last = f"infeasible: (12)/(14) cannot hold (least violation {known:.2e} m)"
@@ -427,17 +418,7 @@ class VFapaBranch(VFapa):
             s.repeated += 1
             s.last = failed
             return
-        start, high = memory.start(("leaf", combo)), False
-        if start is not None:
-            guess, high = start
-        if guess is not None and combo == p.patches:
-            sub = self.builder.project_guess(replace(p, x0=np.clip(guess, p.lbx, p.ubx)))
-        elif guess is not None:
-            sub = self.builder.with_patches(p, combo, guess)
-        elif combo != p.patches:
-            sub = self.with_patches(p, combo)
-        else:
-            sub = p
+        sub, high = self._leaf_problem(s, combo, guess)
         suspect = memory.suspect(where) if known is None and not s.late() else None
         if suspect is not None:  # a deadline left its geometric test to this search
             if self._geometric(s, sub, combo, rho, suspect) > IMPOSSIBLE:
@@ -465,6 +446,39 @@ class VFapaBranch(VFapa):
                     memory.suspected(where, res.x)
                 else:
                     self._geometric(s, sub, combo, rho, res.x)
+
+    def _known(self, s: _Search, combo: tuple[int, ...], rho: float) -> float | None:
+        """The least violation of (12)/(14) known for a leaf (None: not tested; NaN: its
+        own test's solve failed, not made again): its own test's, else its first
+        footsteps' (their siblings' test, made now if a deadline left it to this search)."""
+        memory = self.memory.at(s.problem.l)
+        own = memory.violation((*s.where, combo))
+        if (own is not None and not math.isnan(own)) or len(combo) < 2:
+            return own
+        prefix = (*s.where, self._prefix_key(s, combo[:-1]))
+        siblings = memory.suspect(prefix) if not s.late() else None
+        if siblings is not None:
+            self._prefix_impossible(s, combo[:-1], rho, siblings)
+        first = memory.violation(prefix)
+        return own if first is None else first
+
+    def _leaf_problem(
+        self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None
+    ) -> tuple[FapaProblem, bool]:
+        """A leaf's F-FAPA problem, from its last solution at this footstep if any (else
+        ``guess``), and whether that solve ended with the larger elastic weight."""
+        p, start, high = s.problem, self.memory.at(s.problem.l).start(("leaf", combo)), False
+        if start is not None:
+            guess, high = start
+        if guess is not None and combo == p.patches:
+            sub = self.builder.project_guess(replace(p, x0=np.clip(guess, p.lbx, p.ubx)))
+        elif guess is not None:
+            sub = self.builder.with_patches(p, combo, guess)
+        elif combo != p.patches:
+            sub = self.with_patches(p, combo)
+        else:
+            sub = p
+        return sub, high
 
     def _geometric(
         self, s: _Search, sub: FapaProblem, combo: tuple[int, ...], rho: float, x: np.ndarray
