@@ -5,7 +5,7 @@ adjacent ones) are first reduced to those it can reach, with which option of
 each footstep can follow which of the previous one
 (:mod:`fapa.adaptation.reach`). A node of the tree assigns the first d
 footsteps, and has no child that cannot follow; its completions use, per
-footstep, only the options reachable from its assignment (:meth:`_Search.forward`).
+footstep, only the options reachable from its assignment (:meth:`Search.forward`).
 Its bound is the largest of
 
 - the separable bound of :meth:`VFapa.lower_bounds` over its completions
@@ -96,8 +96,7 @@ import heapq
 import itertools
 import logging
 import math
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -107,19 +106,16 @@ from fapa.adaptation.memory import (
     SearchMemory,
     geometric_violation,
     geometry_key,
-    problem_key,
 )
 from fapa.adaptation.names import Formulation, NlpSolver
-from fapa.adaptation.problem import AdaptResult, FapaProblem, X, Y, Z
+from fapa.adaptation.problem import AdaptResult, FapaProblem
 from fapa.adaptation.reach import Reach, Reachable
 from fapa.adaptation.relax import Relaxation
 from fapa.adaptation.strategy import BUDGET_SPENT, NOT_BETTER
+from fapa.adaptation.tree import Node, Options, Search
 from fapa.adaptation.vfapa import VFapa
 
 log = logging.getLogger(__name__)
-
-Options = tuple[tuple[int, ...], ...]
-"""Per footstep l+1 .. l+F', the patches it may use."""
 
 INFEASIBLE = nlp_solve.ESCALATE
 """A relaxation whose least violation reaches this [m] prunes its node."""
@@ -129,180 +125,6 @@ costs about one leaf solve and prunes its node only a fraction of the time: at t
 enumeration's largest pushes, 9 needs 10-35 % fewer NLP solves per search than 3 on the
 benchmark's stepping stones and stairs, and on ``two-patches`` (at most 2 x 2 x 2
 leaves) as few as the enumeration."""
-
-
-class _Point:
-    """A relaxed solution's footsteps l+1 .. l+F', with the estimates asked of it.
-
-    A node's children share their parent's relaxed solution: each asks whether
-    it fits their relaxations (:meth:`VFapaBranch._fits`) and what moving one of
-    its footsteps onto a patch costs (:meth:`VFapaBranch._move`), mostly of the
-    same footsteps and patches.
-    """
-
-    def __init__(self, x: np.ndarray, n: int) -> None:
-        self.x = x
-        self.xy = [np.array([x[X * n + i + 1], x[Y * n + i + 1]]) for i in range(n - 1)]
-        self.z = [float(x[Z * n + i + 1]) for i in range(n - 1)]
-        self.moves: dict[int, np.ndarray] = {}  # per footstep, over its options
-        self.fits: dict[tuple[int, tuple[int, ...]], bool] = {}
-
-
-@dataclass(order=True)
-class _Node:
-    """A partial assignment in the queue, ordered by its tier, then its estimate."""
-
-    tier: int  # 1: deferred (no plan held, its relaxation doubtful: see _relax)
-    key: float
-    depth: int  # minus the number of footsteps assigned: deeper first on ties
-    seq: int
-    bound: float = field(compare=False)
-    assigned: tuple[int, ...] = field(compare=False)
-    guess: np.ndarray | None = field(compare=False, default=None)
-    relaxed: float | None = field(compare=False, default=None)
-    """The deviation cost of ``guess`` when it solves this node's relaxation too."""
-    done: tuple[float, np.ndarray | None, float | None] | None = field(compare=False, default=None)
-    """A deferred node's relaxation: its bound, solution and deviation cost."""
-    doubtful: bool = field(compare=False, default=False)
-    """``guess``, with ``relaxed``, violates (21) or (12)/(14) beyond tolerance."""
-
-
-@dataclass
-class _Search:
-    """The state of one search: the tree's data, the queue, the incumbent and the counts."""
-
-    problem: FapaProblem
-    reach: Reachable
-    bounds: list[dict[int, float]]
-    deadline: float
-    soft_deadline: float | None = None
-    best: AdaptResult | None = None
-    solved: set[tuple[int, ...]] = field(default_factory=set)
-    queue: list[_Node] = field(default_factory=list)
-    solves: int = 0
-    relaxations: int = 0
-    reused: int = 0
-    impossible: int = 0
-    leaves: int = 0
-    pruned: int = 0
-    deferred: int = 0
-    repeated: int = 0
-    waiting: bool = False  # deferred nodes are in the queue behind the others
-    timed_out: bool = False
-    last: str = "no assignment"
-    _seq: itertools.count = field(default_factory=itertools.count)
-
-    def __post_init__(self) -> None:
-        self.options = self.reach.options
-        self.index = [{k: j for j, k in enumerate(o)} for o in self.options]
-        self.arrays = [np.asarray(o, dtype=np.int64) for o in self.options]
-        self.counts = self.reach.completions
-        self.where = geometry_key(self.problem, ())[:-1]  # + (choice,): a memory key
-        self.state = problem_key(self.problem)
-        self._forward: dict[tuple[int, ...], Options] = {}
-        self._points: dict[int, _Point] = {}
-
-    @property
-    def incumbent(self) -> float:
-        return math.inf if self.best is None else self.best.cost
-
-    def push(
-        self,
-        key: float,
-        bound: float,
-        assigned: tuple[int, ...],
-        guess: np.ndarray | None = None,
-        relaxed: float | None = None,
-        doubtful: bool = False,
-    ) -> None:
-        depth, seq = -len(assigned), next(self._seq)
-        node = _Node(0, key, depth, seq, bound, assigned, guess, relaxed, doubtful=doubtful)
-        heapq.heappush(self.queue, node)
-
-    def defer(self, node: _Node, done: tuple[float, np.ndarray | None, float | None]) -> None:
-        """Queue a node again behind every node not deferred, with its relaxation solved."""
-        self.deferred += 1
-        self.waiting = True
-        heapq.heappush(self.queue, replace(node, tier=1, done=done))
-
-    def undefer(self) -> None:
-        """Best first again (once a plan is held): the deferred nodes by their estimates."""
-        for n in self.queue:
-            n.tier = 0
-        heapq.heapify(self.queue)
-        self.waiting = False
-
-    @property
-    def end(self) -> float:
-        """No NLP solve starts after this: the deadline, the soft one once a plan is held."""
-        if self.best is None or self.soft_deadline is None:
-            return self.deadline
-        return self.soft_deadline
-
-    def late(self) -> bool:
-        if time.perf_counter() >= self.end:
-            self.timed_out = True
-        return self.timed_out
-
-    def children(self, assigned: tuple[int, ...]) -> list[int]:
-        """The options of the next footstep that can follow the assignment."""
-        d = len(assigned)
-        if d == 0:
-            return list(self.options[0])
-        row = self.reach.links[d - 1][self.index[d - 1][assigned[-1]]]
-        return [k for k, ok in zip(self.options[d], row, strict=True) if ok]
-
-    def forward(self, assigned: tuple[int, ...]) -> Options:
-        """Per footstep, the options that the reachable completions of ``assigned`` use."""
-        hit = self._forward.get(assigned)
-        if hit is not None:
-            return hit
-        out: list[tuple[int, ...]] = [(k,) for k in assigned]
-        if len(assigned) < len(self.options):
-            cur = self.children(assigned)
-            out.append(tuple(cur))
-            for i in range(len(assigned), len(self.options) - 1):
-                rows = self.reach.links[i][[self.index[i][k] for k in cur]]
-                cur = [
-                    k for k, ok in zip(self.options[i + 1], np.any(rows, axis=0), strict=True) if ok
-                ]
-                out.append(tuple(cur))
-        self._forward[assigned] = result = tuple(out)
-        return result
-
-    def point(self, x: np.ndarray) -> _Point:
-        """The footsteps of a relaxed solution, with the estimates its children ask for."""
-        hit = self._points.get(id(x))
-        if hit is None or hit.x is not x:
-            hit = self._points[id(x)] = _Point(x, self.problem.n)
-        return hit
-
-    def completions(self, assigned: tuple[int, ...]) -> list[tuple[int, ...]]:
-        """Every reachable full assignment that extends ``assigned``."""
-        if len(assigned) == len(self.options):
-            return [assigned]
-        return [c for k in self.children(assigned) for c in self.completions((*assigned, k))]
-
-    def reachable(self, assigned: tuple[int, ...]) -> float:
-        """The number of reachable full assignments that extend ``assigned``."""
-        if not assigned:
-            return float(np.sum(self.counts[0])) if self.counts else 1.0
-        return float(self.counts[len(assigned) - 1][self.index[len(assigned) - 1][assigned[-1]]])
-
-    def separable(self, assigned: tuple[int, ...], opts: Options) -> float:
-        """Lower bound of the separable cost over the completions not solved yet.
-
-        ``opts``: :meth:`forward` of ``assigned``.
-        """
-        fixed = sum(self.bounds[i][k] for i, k in enumerate(assigned))
-        free = range(len(assigned), len(self.options))
-        rest = [sorted(self.bounds[i][k] for k in opts[i]) for i in free]
-        best = fixed + sum(r[0] for r in rest)
-        first = assigned + tuple(min(opts[i], key=self.bounds[i].__getitem__) for i in free)
-        if first not in self.solved or any(len(r) > 1 and r[1] <= r[0] for r in rest):
-            return best  # (with a tie, another leaf has the same bound)
-        # A leaf other than the best differs from it in one footstep at least.
-        return min((best - r[0] + r[1] for r in rest if len(r) > 1), default=math.inf)
 
 
 class VFapaBranch(VFapa):
@@ -317,6 +139,11 @@ class VFapaBranch(VFapa):
     @property
     def nlp_solvers(self) -> tuple[tuple[Formulation, NlpSolver], ...]:
         return (*super().nlp_solvers, ("relaxed", self.attempts[0]))
+
+    @property
+    def _test_rho(self) -> float:
+        """The elastic weight of the relaxations and geometric tests [1/m]: 100 ρ."""
+        return self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
 
     def _adapt(
         self,
@@ -336,7 +163,7 @@ class VFapaBranch(VFapa):
             msg = f"infeasible: footstep {empty[0]} reaches none of its patches"
             return AdaptResult.failure(problem, msg, 0, t0)
         bounds = self.lower_bounds(problem, reach.options)
-        s = _Search(problem, reach, bounds, deadline, soft_deadline)
+        s = Search(problem, reach, bounds, deadline, soft_deadline)
         # First the assignment a search at a larger margin at t_k (the robust
         # one before this) came nearest to a plan with (SearchMemory.nearest),
         # then the current plan's.
@@ -352,7 +179,7 @@ class VFapaBranch(VFapa):
             self._best_first(s)
         return self._result(s, t0)
 
-    def _best_first(self, s: _Search) -> None:
+    def _best_first(self, s: Search) -> None:
         """The tree, best first from the root, until the queue or the time runs out."""
         s.push(0.0, s.separable((), s.forward(())), ())
         while s.queue and not s.late():
@@ -367,12 +194,10 @@ class VFapaBranch(VFapa):
             else:
                 self._expand(s, node)
 
-    def _in_order(self, s: _Search) -> None:
+    def _in_order(self, s: Search) -> None:
         """The reachable leaves in the order of their separable bound, until it reaches the
         incumbent: the tree's order when no node is relaxed, without making its nodes."""
-        leaves = sorted(
-            (sum(s.bounds[i][k] for i, k in enumerate(c)), c) for c in s.completions(())
-        )
+        leaves = sorted((s.leaf_bound(c), c) for c in s.completions(()))
         for j, (bound, combo) in enumerate(leaves):
             if bound >= s.incumbent - 1e-12:
                 s.pruned += len(leaves) - j
@@ -389,14 +214,14 @@ class VFapaBranch(VFapa):
         options = [sorted({a, b}) for a, b in zip(current, home, strict=True)]
         links = [np.ones((len(a), len(b)), dtype=bool) for a, b in itertools.pairwise(options)]
         reach = Reachable(options, links)
-        s = _Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
+        s = Search(problem, reach, self.lower_bounds(problem, reach.options), deadline)
         for combo in dict.fromkeys((current, home)):
             if not s.late():
                 self._leaf(s, combo, None)
         s.late()  # (a solve the deadline cut)
         return self._result(s, t0)
 
-    def _leaf(self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:
+    def _leaf(self, s: Search, combo: tuple[int, ...], guess: np.ndarray | None) -> None:
         """Solve the F-FAPA problem of a full assignment; keep it if it beats the incumbent.
 
         A solution that costs at least the incumbent is left unchecked
@@ -405,7 +230,7 @@ class VFapaBranch(VFapa):
         s.solved.add(combo)
         p = s.problem
         memory, where = self.memory.at(p.l), (*s.where, combo)
-        rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
+        rho = self._test_rho
         known = self._known(s, combo, rho)
         if known is not None and known > IMPOSSIBLE:
             s.impossible += 1
@@ -447,7 +272,7 @@ class VFapaBranch(VFapa):
                 else:
                     self._geometric(s, sub, combo, rho, res.x)
 
-    def _known(self, s: _Search, combo: tuple[int, ...], rho: float) -> float | None:
+    def _known(self, s: Search, combo: tuple[int, ...], rho: float) -> float | None:
         """The least violation of (12)/(14) known for a leaf (None: not tested; NaN: its
         own test's solve failed, not made again): its own test's, else its first
         footsteps' (their siblings' test, made now if a deadline left it to this search)."""
@@ -463,7 +288,7 @@ class VFapaBranch(VFapa):
         return own if first is None else first
 
     def _leaf_problem(
-        self, s: _Search, combo: tuple[int, ...], guess: np.ndarray | None
+        self, s: Search, combo: tuple[int, ...], guess: np.ndarray | None
     ) -> tuple[FapaProblem, bool]:
         """A leaf's F-FAPA problem, from its last solution at this footstep if any (else
         ``guess``), and whether that solve ended with the larger elastic weight."""
@@ -481,7 +306,7 @@ class VFapaBranch(VFapa):
         return sub, high
 
     def _geometric(
-        self, s: _Search, sub: FapaProblem, combo: tuple[int, ...], rho: float, x: np.ndarray
+        self, s: Search, sub: FapaProblem, combo: tuple[int, ...], rho: float, x: np.ndarray
     ) -> float:
         """The geometric test of a leaf (and of its siblings when it fails); its violation."""
         memory, where = self.memory.at(s.problem.l), (*s.where, combo)
@@ -496,13 +321,13 @@ class VFapaBranch(VFapa):
         return v
 
     @staticmethod
-    def _prefix_key(s: _Search, prefix: tuple[int, ...]) -> tuple[object, ...]:
+    def _prefix_key(s: Search, prefix: tuple[int, ...]) -> tuple[object, ...]:
         """The memory key of the relaxation of ``prefix``'s completions (as :meth:`_relax`'s)."""
         opts = s.forward(prefix)
         return ("relaxed", prefix, *opts[len(prefix) :])
 
     def _prefix_impossible(
-        self, s: _Search, prefix: tuple[int, ...], rho: float, x: np.ndarray
+        self, s: Search, prefix: tuple[int, ...], rho: float, x: np.ndarray
     ) -> None:
         """After a leaf whose (12)/(14) cannot hold: the geometric test of the relaxation
         of its siblings (its last footstep on the hull of its options), once per prefix.
@@ -519,7 +344,7 @@ class VFapaBranch(VFapa):
         s.solves += 1
         memory.mark(key, v)
 
-    def _expand(self, s: _Search, node: _Node) -> None:
+    def _expand(self, s: Search, node: Node) -> None:
         """Relax a node (when it has enough leaves), then queue its children."""
         d = len(node.assigned)
         opts = s.forward(node.assigned)
@@ -566,7 +391,7 @@ class VFapaBranch(VFapa):
                 max(est, child_bound), child_bound, child, x, same, doubtful and same is not None
             )
 
-    def _fits(self, s: _Search, x: np.ndarray, opts: Options) -> bool:
+    def _fits(self, s: Search, x: np.ndarray, opts: Options) -> bool:
         """Whether x satisfies the patch rows and height bounds of the relaxation of ``opts``."""
         pt, fixed = s.point(x), s.problem.fixed
         for i, o in enumerate(opts):
@@ -582,7 +407,7 @@ class VFapaBranch(VFapa):
                 return False
         return True
 
-    def _dive(self, s: _Search, assigned: tuple[int, ...], x: np.ndarray) -> None:
+    def _dive(self, s: Search, assigned: tuple[int, ...], x: np.ndarray) -> None:
         """Solve the reachable completion nearest to a relaxed solution (if not solved yet)."""
         d, m = len(assigned), len(s.options)
         # Backward: the cheapest continuation from each option of each footstep.
@@ -604,11 +429,11 @@ class VFapaBranch(VFapa):
         if leaf not in s.solved and not s.late():
             self._leaf(s, leaf, x)
 
-    def _move(self, s: _Search, x: np.ndarray, i: int, k: int) -> float:
+    def _move(self, s: Search, x: np.ndarray, i: int, k: int) -> float:
         """The cost of moving footstep l+1+i of a relaxed solution onto patch k (an estimate)."""
         return float(self._moves(s, x, i)[s.index[i][k]])
 
-    def _moves(self, s: _Search, x: np.ndarray, i: int) -> np.ndarray:
+    def _moves(self, s: Search, x: np.ndarray, i: int) -> np.ndarray:
         """:meth:`_move` onto each option of footstep l+1+i, in the order of ``s.options[i]``."""
         pt = s.point(x)
         hit = pt.moves.get(i)
@@ -624,7 +449,7 @@ class VFapaBranch(VFapa):
         return hit
 
     def _relax(
-        self, s: _Search, node: _Node, opts: Options
+        self, s: Search, node: Node, opts: Options
     ) -> tuple[tuple[float, np.ndarray | None, float | None] | None, bool]:
         """The relaxation's cost bound, solution and its deviation cost (None: infeasible,
         prune), and whether it is doubtful: its solution violates (21) or (12)/(14)
@@ -650,7 +475,7 @@ class VFapaBranch(VFapa):
         # deviation cost of its solution bounds the cost as one at ρ does (at any
         # weight), and a violation that stays >= INFEASIBLE prunes without the solve
         # at ρ first.
-        rho = self.params.elastic_weight * nlp_solve.ESCALATE_FACTOR
+        rho = self._test_rho
         limit, name = self._bound(np.zeros(3)), self.attempts[0]
         run = nlp_solve.run_nlp(self.nlps, rp, name, rho, limit, form="relaxed")
         s.solves += 1
@@ -677,7 +502,7 @@ class VFapaBranch(VFapa):
         return (bound, run.x, deviation), violation > 0.0
 
     def _relaxed_bound(
-        self, s: _Search, assigned: tuple[int, ...], opts: Options, deviation: float
+        self, s: Search, assigned: tuple[int, ...], opts: Options, deviation: float
     ) -> float:
         """A relaxation's deviation cost plus 2 w_b per patch change its completions all make."""
         p = s.problem
@@ -689,7 +514,7 @@ class VFapaBranch(VFapa):
         )
         return deviation + 2.0 * self.params.w_b * (changes + missing)
 
-    def _result(self, s: _Search, t0: float) -> AdaptResult:
+    def _result(self, s: Search, t0: float) -> AdaptResult:
         note = (
             f"branch and bound: {s.solves} solves, {s.relaxations} relaxations "
             f"({s.reused} reused), "

@@ -121,7 +121,6 @@ class Reach:
                 for p in geometry.world.patches
             ]
         )
-        self.heights = np.array([p.z for p in geometry.world.patches])
         self._from_patches(
             _Where(None, (0,), 0.0, 0.0),
             np.zeros(1, dtype=np.int64),
@@ -182,7 +181,7 @@ class Reach:
         assert prev.point is not None
         geo, b, tol = self.geometry, self.geometry.robot.bounds, CHECK_TOL
         shift, radius = self._shift(prev, side)
-        dz = self.heights[ks] - prev.point[2]
+        dz = geo.heights[ks] - prev.point[2]
         return (
             (dz >= b.dz.low - tol)
             & (dz <= b.dz.high + tol)
@@ -200,7 +199,7 @@ class Reach:
         return _pairs(
             prevs,
             ks,
-            self.heights,
+            geo.heights,
             self.centres,
             self.radii,
             geo.patch_dist,

@@ -28,6 +28,16 @@ def stone_world(template, params):
     return world, plan, nominal_states(plan, params)
 
 
+def _kicked_at_451(stone_world, scale: float = 1.0) -> AdaptInput:
+    """The stone world's nominal state at tick 451 kicked by 0.12 m/s (times ``scale``)
+    at 0.75 π + 0.4: a search whose leaves run into (12)/(14)."""
+    _, plan, traj = stone_world
+    t, st = traj[451]
+    ang = 0.75 * math.pi + 0.4
+    kick = scale * 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
+    return AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t)
+
+
 def _agree(a, b) -> None:
     assert a.found == b.found, (a.status, b.status)
     if a.found:
@@ -70,12 +80,13 @@ def test_on_small_worlds_it_finds_the_enumerations_assignment_and_cost(
 def test_a_search_of_few_leaves_solves_them_in_the_order_of_their_bound_without_nodes(
     template, scenes, params, monkeypatch
 ):
-    from fapa.adaptation.branch import RELAX_LEAVES, _Search
+    from fapa.adaptation.branch import RELAX_LEAVES
+    from fapa.adaptation.tree import Search
 
     world, _ = scenes["two-patches"]
     branch = make_fapa(template, world, params, "v-fapa", "default")
     enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
-    solved: list[tuple[_Search, tuple[int, ...]]] = []
+    solved: list[tuple[Search, tuple[int, ...]]] = []
     leaf = VFapaBranch._leaf
 
     def spy(self, s, combo, guess):
@@ -99,7 +110,7 @@ def test_a_search_of_few_leaves_solves_them_in_the_order_of_their_bound_without_
         assert s.reachable(()) < RELAX_LEAVES
         firsts = {branch.current_patches(s.problem), branch.memory.nearest(s.problem.t, 0.0)}
         order = [c for _, c in solved if c not in firsts]
-        bound = [sum(s.bounds[i][k] for i, k in enumerate(c)) for c in order]
+        bound = [s.leaf_bound(c) for c in order]
         assert bound == sorted(bound)  # after the first ones, by their separable bound
         searched += len(order) > 1
     assert searched  # some searches went past their first leaf
@@ -284,7 +295,7 @@ def test_after_a_robust_search_the_eps_search_starts_where_that_came_nearest(
 
 
 def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, params, stone_world):
-    from fapa.adaptation.branch import _Search
+    from fapa.adaptation.tree import Search
 
     world, plan, traj = stone_world
     branch = make_fapa(template, world, params, "v-fapa", "default")
@@ -294,7 +305,7 @@ def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, para
         t, st = traj[k]
         problem = branch.build(AdaptInput(st, plan, plan, t))
         reach = branch.reach.filter(problem, branch.options(problem))
-        s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
+        s = Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
         for _ in range(10):
             prefix: tuple[int, ...] = ()
             for _ in range(int(rng.integers(0, len(s.options)))):
@@ -309,7 +320,7 @@ def test_a_nodes_relaxation_spans_the_options_its_completions_use(template, para
 def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
     template, params, stone_world
 ):
-    from fapa.adaptation.branch import _Node, _Search
+    from fapa.adaptation.tree import Node, Search
 
     world, plan, traj = stone_world
     branch = make_fapa(template, world, params, "v-fapa", "default")
@@ -318,8 +329,8 @@ def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
         t, st = traj[k]
         problem = branch.build(AdaptInput(st, plan, plan, t))
         reach = branch.reach.filter(problem, branch.options(problem))
-        s = _Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
-        root, _ = branch._relax(s, _Node(0, 0.0, 0, 0, 0.0, ()), s.forward(()))
+        s = Search(problem, reach, branch.lower_bounds(problem, reach.options), math.inf)
+        root, _ = branch._relax(s, Node(0, 0.0, 0, 0, 0.0, ()), s.forward(()))
         assert root is not None
         _, x, deviation = root
         for c in s.children(()):
@@ -327,7 +338,7 @@ def test_a_child_that_reuses_its_parents_relaxation_gets_what_solving_it_gives(
             if x is None or not branch._fits(s, x, opts):
                 continue
             branch.memory = type(branch.memory)()  # a solve from scratch
-            own, _ = branch._relax(s, _Node(0, 0.0, -1, 1, 0.0, (c,)), opts)
+            own, _ = branch._relax(s, Node(0, 0.0, -1, 1, 0.0, (c,)), opts)
             assert own is not None
             assert own[2] == pytest.approx(deviation, rel=1e-4, abs=1e-7)
             reused += 1
@@ -365,7 +376,7 @@ def test_a_leaf_whose_first_footsteps_cannot_hold_spares_its_siblings(
 ):
     from fapa.adaptation.memory import IMPOSSIBLE
 
-    world, plan, traj = stone_world
+    world = stone_world[0]
     enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
     branch = make_fapa(template, world, params, "v-fapa", "default")
     cost: dict[tuple[int, ...], int] = {}  # the NLP solves of each leaf
@@ -377,16 +388,7 @@ def test_a_leaf_whose_first_footsteps_cannot_hold_spares_its_siblings(
         cost[combo] = s.solves - n
 
     monkeypatch.setattr(VFapaBranch, "_leaf", spy)
-    t, st = traj[451]
-    ang = 0.75 * math.pi + 0.4
-    at = AdaptInput(
-        LipState(
-            st.com, st.com_velocity + 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0]), st.zmp
-        ),
-        plan,
-        plan,
-        t,
-    )
+    at = _kicked_at_451(stone_world)
     res = branch.adapt(at)
     _agree(enum.adapt(at), res)
     memory = branch.memory
@@ -411,16 +413,13 @@ def test_a_siblings_test_a_deadline_cut_is_made_by_the_next_search(
     template, params, stone_world, monkeypatch
 ):
     import fapa.adaptation.branch as branch_module
-    from fapa.adaptation.branch import _Search
     from fapa.adaptation.memory import IMPOSSIBLE
+    from fapa.adaptation.tree import Search
 
-    world, plan, traj = stone_world
+    world = stone_world[0]
     enum = make_fapa(template, world, params, "v-fapa", "exhaustive")
     branch = make_fapa(template, world, params, "v-fapa", "default")
-    t, st = traj[451]
-    ang = 0.75 * math.pi + 0.4
-    kick = 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
-    at = AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t)
+    at = _kicked_at_451(stone_world)
     real = branch_module.geometric_violation
     cut: list[bool] = []  # the deadline comes right after a leaf's test that fails
 
@@ -430,7 +429,7 @@ def test_a_siblings_test_a_deadline_cut_is_made_by_the_next_search(
             cut.append(True)
         return v
 
-    late = _Search.late
+    late = Search.late
 
     def deadline(self):
         if cut:
@@ -438,7 +437,7 @@ def test_a_siblings_test_a_deadline_cut_is_made_by_the_next_search(
         return late(self)
 
     monkeypatch.setattr(branch_module, "geometric_violation", leaf_test)
-    monkeypatch.setattr(_Search, "late", deadline)
+    monkeypatch.setattr(Search, "late", deadline)
     first = branch.adapt(at)
     assert cut and not first.complete
     left = [k for k in branch.memory.suspects if k[-1][0] == "relaxed"]
@@ -473,12 +472,9 @@ def test_a_geometric_test_whose_solve_failed_is_not_made_again(
 ):
     import fapa.adaptation.branch as branch_module
 
-    world, plan, traj = stone_world
+    world = stone_world[0]
     branch = make_fapa(template, world, params, "v-fapa", "default")
-    t, st = traj[451]
-    ang = 0.75 * math.pi + 0.4
-    kick = 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
-    at = AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t)
+    at = _kicked_at_451(stone_world)
     tests = [0]
 
     def failing(*args, **kwargs):  # as the SQP at its iteration limit
@@ -491,7 +487,7 @@ def test_a_geometric_test_whose_solve_failed_is_not_made_again(
     assert made  # the leaves off (12)/(14) asked for tests
     # The next search at this footstep, from a slightly different state (its
     # leaves are solved again: they are not the same problem's).
-    nxt = AdaptInput(LipState(st.com, st.com_velocity + 1.02 * kick, st.zmp), plan, plan, t)
+    nxt = _kicked_at_451(stone_world, 1.02)
     res = branch.adapt(nxt)
     assert res.solves and tests[0] == made  # none made again
 
@@ -501,12 +497,9 @@ def test_a_leaf_whose_own_test_failed_still_knows_its_first_footsteps_impossible
 ):
     from fapa.adaptation.memory import IMPOSSIBLE
 
-    world, plan, traj = stone_world
+    world = stone_world[0]
     branch = make_fapa(template, world, params, "v-fapa", "default")
-    t, st = traj[451]
-    ang = 0.75 * math.pi + 0.4
-    kick = 0.12 * np.array([math.cos(ang), math.sin(ang), 0.0])
-    branch.adapt(AdaptInput(LipState(st.com, st.com_velocity + kick, st.zmp), plan, plan, t))
+    branch.adapt(_kicked_at_451(stone_world))
     memory = branch.memory
     prefixes = {
         key[-1][1]
@@ -525,7 +518,7 @@ def test_a_leaf_whose_own_test_failed_still_knows_its_first_footsteps_impossible
         cost[combo] = s.solves - n
 
     monkeypatch.setattr(VFapaBranch, "_leaf", spy)
-    nxt = AdaptInput(LipState(st.com, st.com_velocity + 1.02 * kick, st.zmp), plan, plan, t)
+    nxt = _kicked_at_451(stone_world, 1.02)
     branch.adapt(nxt)
     spared = [c for c in cost if c[:-1] in prefixes]
     assert spared and all(cost[c] == 0 for c in spared)
